@@ -1,0 +1,1 @@
+"""mtjax: multi-teacher tabular Q-learning studies as one compiled JAX program."""
