@@ -1,1 +1,68 @@
-"""mtjax: multi-teacher tabular Q-learning studies as one compiled JAX program."""
+"""mtjax: multi-teacher tabular Q-learning studies as one vectorised, compiled JAX program.
+
+The names below are the notebook API; each is a pure function or a params builder, unbatched
+unless it says otherwise (``run_grid`` batches).
+"""
+
+from mtjax.advice import AdviceParams, advice_params, advise, perceived_goal
+from mtjax.env import EnvParams, EnvState, RewardProfile, reset, reward_profile, step
+from mtjax.grid import AXES, product, run_key
+from mtjax.presets import bias_run, drift_run, run_params
+from mtjax.qlearning import AgentParams, agent_params, epsilon, epsilon_greedy, greedy, q_update
+from mtjax.results import GridResult
+from mtjax.rollout import EpisodeMetrics, RunParams, RunState, episode, run, run_episodes
+from mtjax.selection import RULES, Scores, SelectionParams, credit, select, selection_params
+from mtjax.study import run_grid
+from mtjax.teachers import (
+    TeacherProfiles,
+    Teachers,
+    bias_profiles,
+    drift_specialists,
+    teacher_profiles,
+    train_teachers,
+)
+
+__all__ = [
+    "AXES",
+    "RULES",
+    "AdviceParams",
+    "AgentParams",
+    "EnvParams",
+    "EnvState",
+    "EpisodeMetrics",
+    "GridResult",
+    "RewardProfile",
+    "RunParams",
+    "RunState",
+    "Scores",
+    "SelectionParams",
+    "TeacherProfiles",
+    "Teachers",
+    "advice_params",
+    "advise",
+    "agent_params",
+    "bias_profiles",
+    "bias_run",
+    "credit",
+    "drift_run",
+    "drift_specialists",
+    "episode",
+    "epsilon",
+    "epsilon_greedy",
+    "greedy",
+    "perceived_goal",
+    "product",
+    "q_update",
+    "reset",
+    "reward_profile",
+    "run",
+    "run_episodes",
+    "run_grid",
+    "run_key",
+    "run_params",
+    "select",
+    "selection_params",
+    "step",
+    "teacher_profiles",
+    "train_teachers",
+]

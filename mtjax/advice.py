@@ -1,0 +1,51 @@
+"""The stochastic advice mechanism: availability ρ, accuracy ω, goal-perception noise σ."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from mtjax.qlearning import greedy
+from mtjax.types import Array, pytree_dataclass, static_field
+
+
+@pytree_dataclass
+class AdviceParams:
+    """How often a teacher is consulted, how often it is right, how well it sees the goal."""
+
+    rho: Array  # () float32 probability that the selected teacher is consulted
+    omega: Array  # () float32 probability that consulted advice is right
+    sigma: Array  # () float32 std of the perceived goal's offset, in cells
+    sigma_per_episode: bool = static_field(False)  # True: one offset per episode, not per step
+
+
+def advice_params(
+    rho: float = 0.8, omega: float = 0.8, sigma: float = 0.0, *, sigma_per_episode: bool = False
+) -> AdviceParams:
+    """Builds :class:`AdviceParams` of float32 scalars."""
+    f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+    return AdviceParams(
+        rho=f(rho), omega=f(omega), sigma=f(sigma), sigma_per_episode=sigma_per_episode
+    )
+
+
+def perceived_goal(goal: Array, sigma: Array, z: Array) -> Array:
+    """``g + σ z``: the goal as the teacher sees it, in continuous (row, col) coordinates."""
+    return goal.astype(jnp.float32) + sigma * z
+
+
+def advise(q_s: Array, u_right: Array, u_tie: Array, omega: Array, random_ties: bool) -> Array:
+    """The teacher's advice in one state: ``argmax`` with probability ω, else ``argmin``.
+
+    Args:
+      q_s: (n_actions,) the teacher's values in the student's state.
+      u_right: () uniform; the advice is right when ``u_right < omega``.
+      u_tie: () uniform breaking ties of the chosen ``argmax`` or ``argmin``.
+      omega: () accuracy.
+      random_ties: static tie rule, shared with the student's greedy choice.
+
+    Returns:
+      () int32 advised action.
+    """
+    best = greedy(q_s, u_tie, random_ties)
+    worst = greedy(-q_s, u_tie, random_ties)
+    return jnp.where(u_right < omega, best, worst)
