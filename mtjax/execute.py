@@ -25,12 +25,16 @@ PER_RUN_TEACHER_TAG = 0xFFFFFFFF  # folded into a run key for its own teachers; 
 
 
 class Progress(NamedTuple):
-    """Where a block stands after a chunk: what a checkpoint must hold to resume."""
+    """Where a block stands after a chunk: what a checkpoint must hold to resume.
+
+    ``metrics`` holds the episodes of the latest chunk only, ``[next_episode - len, next_episode)``,
+    so saving progress after each chunk costs that chunk, not the whole history.
+    """
 
     block: int  # index of the block of runs
     next_episode: int  # episodes done in this block
     state: RunState  # leading (block_runs,) axis, on the host
-    metrics: EpisodeMetrics  # episodes done so far, (block_runs, next_episode, ...) on the host
+    metrics: EpisodeMetrics  # (block_runs, chunk, ...) on the host: the latest chunk
 
 
 def run_mesh(devices=None) -> Mesh:
@@ -111,7 +115,8 @@ def run_block(
       chunk: episodes per compiled call (default: the whole run).
       mesh: shard the run axis over this mesh (default: no sharding).
       block: this block's index, passed on to ``on_chunk``.
-      resume: a :class:`Progress` of this block to continue from.
+      resume: a :class:`Progress` of this block to continue from, its ``metrics`` holding every
+        episode done so far.
       on_chunk: called after every chunk with the block's :class:`Progress`.
 
     Returns:
@@ -144,5 +149,5 @@ def run_block(
         first += take
         if on_chunk is not None:
             host_state = _take(jax.device_get(state), slice(n_runs))
-            on_chunk(Progress(block, first, host_state, _concat(parts)))
+            on_chunk(Progress(block, first, host_state, parts[-1]))
     return _take(jax.device_get(state), slice(n_runs)), _concat(parts)
