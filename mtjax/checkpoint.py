@@ -22,10 +22,10 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from mtjax.errors import ConfigError
 from mtjax.execute import Progress
 from mtjax.rollout import EpisodeMetrics, RunState
 from mtjax.selection import Scores
-from mtjax.validate import ConfigError
 
 _STATE = jax.tree.structure(RunState(q=0, scores=Scores(0, 0, 0)))
 _METRICS = jax.tree.structure(EpisodeMetrics(0, 0, 0, 0, 0))

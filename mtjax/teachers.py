@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 
 from mtjax.env import STANDARD_PROFILE, RewardProfile
+from mtjax.errors import ConfigError
 from mtjax.rollout import RunParams, run
 from mtjax.types import Array, PRNGKey, pytree_dataclass, replace, static_field
 
@@ -60,9 +61,15 @@ def teacher_profiles(
       The profiles.
     """
     n = len(goals)
-    rewards = jnp.asarray(rewards, jnp.float32).reshape(n, 3)
-    starts = jnp.zeros((n, 2), jnp.int32) if starts is None else starts
+    starts = [(0, 0)] * n if starts is None else starts
     eps_start = [default_eps] * n if eps_start is None else eps_start
+    lists = {"rewards": rewards, "starts": starts, "eps_start": eps_start}
+    for key, values in lists.items():
+        if len(values) != n:
+            raise ConfigError(f"teachers.{key}", len(values), f"{n} entries, one per goal")
+    if names and len(names) != n:
+        raise ConfigError("teachers.names", len(names), f"{n} entries, one per goal")
+    rewards = jnp.asarray(rewards, jnp.float32).reshape(n, 3)
     return TeacherProfiles(
         goal=jnp.asarray(goals, jnp.int32).reshape(n, 2),
         start=jnp.asarray(starts, jnp.int32).reshape(n, 2),

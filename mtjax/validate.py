@@ -12,18 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mtjax.errors import ConfigError, NumericalError
 from mtjax.grid import AXES, get_axis
 from mtjax.rollout import RunParams
 from mtjax.selection import RULES
 from mtjax.teachers import TeacherProfiles
-
-
-class ConfigError(ValueError):
-    """A user-supplied value outside what is allowed."""
-
-    def __init__(self, key: str, value, allowed: str):
-        self.key, self.value, self.allowed = key, value, allowed
-        super().__init__(f"{key} = {value!r} is not allowed: {allowed}")
 
 
 @dataclass(frozen=True)
@@ -156,10 +149,6 @@ def check_counts(**counts: int | None) -> None:
     for key, value in counts.items():
         if value is not None:
             POSITIVE_INT.check(key, value)
-
-
-class NumericalError(RuntimeError):
-    """Runs whose Q-tables or teacher scores went non-finite (inf or nan)."""
 
 
 def check_finite(finite: np.ndarray, configs, label: str = "") -> None:
