@@ -22,7 +22,7 @@ DPI = 150
 OKABE_ITO = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442")
 ROLE_COLOURS = {"best": "#009E73", "medium": "#E69F00", "worst": "#D55E00"}
 BIAS_TEACHERS = ("high reward", "low penalty", "balanced", "high penalty", "conservative")
-SYMBOLS = {"rho": "ρ", "omega": "ω", "sigma": "σ", "drift_interval": "τ"}
+SYMBOLS = {"rho": "ρ", "omega": "ω"}
 MAX_DRIFT_LINES = 30
 
 
@@ -52,52 +52,52 @@ def _of(df: pd.DataFrame, experiment: str) -> pd.DataFrame:
 def _matches(df: pd.DataFrame, config: Mapping[str, object]) -> pd.Series:
     """Rows whose key columns equal ``config`` (floats compared with a tolerance)."""
     mask = pd.Series(True, index=df.index)
-    for key, value in config.items():
-        if key not in df:
-            continue
-        if isinstance(value, (int, float, np.number)) and pd.api.types.is_numeric_dtype(df[key]):
-            mask &= np.isclose(df[key].astype(float), float(value))
-        else:
-            mask &= df[key] == value
+    for key, value in ((k, v) for k, v in config.items() if k in df):
+        numeric = isinstance(value, (int, float, np.number)) and df[key].dtype.kind in "iuf"
+        mask &= np.isclose(df[key].astype(float), value) if numeric else df[key] == value
     return mask
 
 
 def _config_text(config: Mapping[str, object]) -> str:
-    parts = [f"{SYMBOLS.get(k, k)}={v:g}" for k, v in config.items() if k in ("rho", "omega")]
-    return ", ".join(parts) or ", ".join(f"{SYMBOLS.get(k, k)}={v}" for k, v in config.items())
+    return ", ".join(f"{SYMBOLS[k]}={v:g}" for k, v in config.items() if k in SYMBOLS)
 
 
 def _mark_drifts(ax, stop: int, tau: int | None) -> None:
     """Drift events before ``stop`` as light lines when few, else as ticks along the top edge."""
-    if not tau or tau <= 0:
-        return
-    events = np.arange(tau, stop, tau)
-    if events.size == 0:
-        return
+    events = np.arange(tau, stop, tau) if tau and tau > 0 else np.array([])
     label = f"drift event (every {tau} episodes)"
-    if events.size <= MAX_DRIFT_LINES:
+    if 0 < events.size <= MAX_DRIFT_LINES:
         for i, x in enumerate(events):
             ax.axvline(x, color="grey", lw=0.8, alpha=0.5, ls=":", label=None if i else label)
-    else:
+    elif events.size:
         ax.vlines(events, 0.96, 1.0, transform=ax.get_xaxis_transform(), color="grey", lw=0.6)
         ax.plot([], [], color="grey", lw=0.6, label=label + ", ticks at top")
 
 
-def _curve(curves: pd.DataFrame, mask: pd.Series) -> pd.DataFrame:
+def _curve(curves: pd.DataFrame, mask: pd.Series | None = None) -> pd.DataFrame:
     """One configuration's curve, by episode (averaged if several rows share an episode)."""
     cols = ["mean_return", "return_lo", "return_hi", "success_rate", "success_lo", "success_hi"]
-    return curves[mask].groupby("episode")[cols].mean().sort_index()
+    rows = curves if mask is None else curves[mask]
+    return rows.groupby("episode")[cols].mean().sort_index()
 
 
-def _band(ax, x, curve: pd.DataFrame, name: str, window: int, colour: str, label: str, **kw):
+def _smoothing(curves: pd.DataFrame, window: int) -> str:
+    """How a plotted curve was smoothed, for titles."""
+    own = int(curves["window"].max()) if "window" in curves and len(curves) else 1
+    w = window if window > 1 else own
+    return f"{w}-episode moving average" if w > 1 else "per episode"
+
+
+def _line(ax, curve: pd.DataFrame, name: str, window: int, colour: str, label: str, **kw) -> None:
+    """The seed mean of ``name`` ("return" or "success", in %); with its 95% CI band only when
+    it is drawn as given (``window <= 1``), since smoothing the bounds would not give a CI."""
     mean = "mean_return" if name == "return" else "success_rate"
     scale = 100.0 if name == "success" else 1.0
-    smooth = [
-        moving_average(curve[c].to_numpy(), window) * scale
-        for c in (mean, f"{name}_lo", f"{name}_hi")
-    ]
-    ax.plot(x, smooth[0], color=colour, lw=1.4, label=label, **kw)
-    ax.fill_between(x, smooth[1], smooth[2], color=colour, alpha=0.2, lw=0)
+    x, y = curve.index.to_numpy(), moving_average(curve[mean].to_numpy(), window) * scale
+    ax.plot(x, y, color=colour, lw=1.4, label=label, **kw)
+    if window <= 1:
+        lo, hi = curve[f"{name}_lo"] * scale, curve[f"{name}_hi"] * scale
+        ax.fill_between(x, lo, hi, color=colour, alpha=0.2, lw=0)
 
 
 def selection_distribution(
@@ -127,11 +127,9 @@ def selection_distribution(
     colours = [OKABE_ITO[i % len(OKABE_ITO)] for i in range(counts.size)]
     bars = ax.bar(names, shares, color=colours, edgecolor="black", lw=0.6)
     ax.bar_label(bars, labels=[f"{s:.2f}%" for s in shares], padding=2)
+    params = {k: v for k, v in (profiles or {}).items() if len(v) == counts.size}
     for i, bar in enumerate(bars):
-        extra = ", ".join(
-            f"{k}={v[i]:g}" for k, v in (profiles or {}).items() if len(v) == counts.size
-        )
-        bar.set_label(f"{names[i]} ({extra})" if extra else names[i])
+        bar.set_label(", ".join([names[i], *(f"{k}={v[i]:g}" for k, v in params.items())]))
     ax.set_ylim(0, max(shares.max(), 1.0) * 1.15)
     ax.set_xlabel("teacher")
     ax.set_ylabel("selection share (% of advised steps)")
@@ -153,69 +151,61 @@ def baseline_curve(
     """Learning curve of Q-learning without teachers under drift: return and success rate.
 
     Args:
-        curves: Output of :func:`mtjax.tables.learning_curve` (unsmoothed is best).
+        curves: Output of :func:`mtjax.tables.learning_curve`.
         path: PNG to write.
         drift_interval: τ, for marking drift events (``None``: no marks).
-        window: Moving-average window in episodes applied to the mean and its CI bounds.
+        window: Moving average applied to the seed mean here; with ``1`` the curves are drawn
+            as given, with their 95% CI across seeds (smooth them in ``learning_curve`` then).
         experiment: Experiment holding the baseline runs.
 
     Returns:
         The path written.
     """
     rows = _of(curves, experiment)
-    curve = _curve(rows, pd.Series(True, index=rows.index))
-    x = curve.index.to_numpy()
+    curve = _curve(rows)
     n_seeds = int(rows["n_seeds"].max()) if len(rows) else 0
+    label = f"mean of {n_seeds} seeds" + (", 95% CI" if window <= 1 else "")
     fig, axes = _figure(nrows=2, size=(8.0, 6.0))
-    for ax, name, ylabel in zip(
-        axes, ("return", "success"), ("mean return per episode", "success rate (%)"), strict=True
-    ):
-        _band(ax, x, curve, name, window, OKABE_ITO[0], f"mean of {n_seeds} seeds, 95% CI")
-        _mark_drifts(ax, int(x.max()) + 1 if x.size else 0, drift_interval)
+    ylabels = {"return": "mean return per episode", "success": "success rate (%)"}
+    for ax, (name, ylabel) in zip(axes, ylabels.items(), strict=True):
+        _line(ax, curve, name, window, OKABE_ITO[0], label)
+        _mark_drifts(ax, int(curve.index.max()) + 1 if len(curve) else 0, drift_interval)
         ax.set_ylabel(ylabel)
-        ax.legend(fontsize=8, loc="lower right")
+        ax.legend(fontsize=8, loc="best")
     axes[1].set_xlabel("episode")
-    axes[0].set_title(f"Q-learning without teachers under drift ({window}-episode moving average)")
+    axes[0].set_title(f"Q-learning without teachers under drift ({_smoothing(rows, window)})")
     return _save(fig, path)
 
 
-def heatmap(
-    summary: pd.DataFrame, path: str | Path, experiment: str = "drift", value: str = "mean_return"
-) -> Path:
+def heatmap(summary: pd.DataFrame, path: str | Path, experiment: str = "drift") -> Path:
     """ρ × ω heatmap of mean return with annotated cells and the zero-return contour.
 
     Args:
         summary: Output of :func:`mtjax.tables.summary_table`; rows sharing (ρ, ω) are averaged.
         path: PNG to write.
         experiment: Experiment to show.
-        value: Column to map.
 
     Returns:
         The path written.
+
+    Raises:
+        ValueError: If the experiment has no (ρ, ω) rows.
     """
-    grid = _of(summary, experiment).pivot_table(index="rho", columns="omega", values=value)
+    grid = _of(summary, experiment).pivot_table(index="rho", columns="omega", values="mean_return")
     z = grid.to_numpy(dtype=float)
-    fig, (ax,) = _figure(size=(6.5, 5.2))
+    if not np.isfinite(z).any():
+        raise ValueError(f"no mean returns of experiment {experiment!r}")
+    fig, (ax,) = _figure(size=(6.5, 5.6))
     image = ax.imshow(z, origin="lower", cmap="cividis", aspect="auto")
-    mid = np.nanmean([np.nanmin(z), np.nanmax(z)]) if np.isfinite(z).any() else 0.0
+    lo, hi = np.nanmin(z), np.nanmax(z)
+    text = {"ha": "center", "va": "center", "fontsize": 8}
     for (i, j), v in np.ndenumerate(z):
         if np.isfinite(v):
-            ax.text(
-                j,
-                i,
-                f"{v:.2f}",
-                ha="center",
-                va="center",
-                fontsize=8,
-                color="white" if v < mid else "black",
-            )
-    if min(z.shape) >= 2 and np.nanmin(z) < 0 < np.nanmax(z):
+            ax.text(j, i, f"{v:.2f}", color="white" if v < (lo + hi) / 2 else "black", **text)
+    if min(z.shape) >= 2 and lo < 0 < hi:
         ax.contour(np.ma.masked_invalid(z), levels=[0.0], colors="black", linewidths=2)
-        ax.legend(
-            handles=[Line2D([], [], color="black", lw=2, label="zero return")],
-            loc="upper left",
-            fontsize=8,
-        )
+        zero = Line2D([], [], color="black", lw=2, label="zero return (success boundary)")
+        fig.legend(handles=[zero], loc="outside lower center", fontsize=8)
     ax.set_xticks(range(z.shape[1]), [f"{v:g}" for v in grid.columns])
     ax.set_yticks(range(z.shape[0]), [f"{v:g}" for v in grid.index])
     ax.set_xlabel("advice accuracy ω")
@@ -243,47 +233,34 @@ def trajectories(
         configs: Role to key values, e.g. from :func:`pick_best_medium_worst`.
         drift_interval: τ, for marking drift events in the zoom (``None``: no marks).
         window: Moving-average window of the whole-run panel.
-        zoom: Number of first episodes shown unsmoothed, with their drift events, on the right.
+        zoom: Number of first episodes shown as given (with CI and drift events) on the right.
         experiment: Experiment of the configurations.
         baseline: Experiment drawn dashed as the reference.
 
     Returns:
         The path written.
     """
-    exp = _of(curves, experiment)
+    exp, base = _of(curves, experiment), _of(curves, baseline)
     lines = [
-        (
-            f"{role} ({_config_text(c)})",
-            _curve(exp, _matches(exp, c)),
-            ROLE_COLOURS.get(role, OKABE_ITO[k]),
-            "-",
-        )
-        for k, (role, c) in enumerate(configs.items())
+        (f"{role} ({_config_text(c)})", _curve(exp, _matches(exp, c)), ROLE_COLOURS.get(role), "-")
+        for role, c in configs.items()
     ]
-    base = _of(curves, baseline)
     if len(base):
-        lines.append(
-            (
-                "baseline (no teachers)",
-                _curve(base, pd.Series(True, index=base.index)),
-                "black",
-                "--",
-            )
-        )
+        lines.append(("baseline (no teachers)", _curve(base), "black", "--"))
+    zoom = min(zoom, int(curves["episode"].max()) + 1 if len(curves) else 0)
     fig, (whole, first) = _figure(ncols=2, size=(12.0, 4.6))
-    for label, curve, colour, ls in lines:
-        x = curve.index.to_numpy()
-        _band(whole, x, curve, "return", window, colour, label, ls=ls)
-        near = curve[curve.index < zoom]
-        _band(first, near.index.to_numpy(), near, "return", 1, colour, label, ls=ls)
+    for k, (label, curve, colour, ls) in enumerate(lines):
+        colour = colour or OKABE_ITO[k % len(OKABE_ITO)]
+        _line(whole, curve, "return", window, colour, label, ls=ls)
+        _line(first, curve[curve.index < zoom], "return", 1, colour, label, ls=ls)
     _mark_drifts(first, zoom, drift_interval)
-    whole.set_title(f"Whole run ({window}-episode moving average, 95% CI)")
-    first.set_title(f"First {zoom} episodes (per episode, 95% CI)")
+    whole.set_title(f"Whole run ({_smoothing(exp, window)})")
+    first.set_title(f"First {zoom} episodes ({_smoothing(exp, 1)}, 95% CI)")
     for ax in (whole, first):
         ax.set_xlabel("episode")
         ax.set_ylabel("mean return per episode")
-    whole.legend(fontsize=8, loc="lower right")
-    first.legend(fontsize=8, loc="lower right")
+    handles = first.get_legend_handles_labels()[0]
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
     fig.suptitle(f"Learning under drift: {experiment} configurations vs baseline")
     return _save(fig, path)
 
@@ -308,27 +285,12 @@ def sigma_sweep(
     df = _of(summary, experiment).sort_values("sigma")
     groups = config_labels(df, [k for k in keys if k != "sigma"])
     fig, (ret, succ) = _figure(ncols=2, size=(11.0, 4.4))
+    panels = ((ret, "mean_return", "std_return", 1.0), (succ, "success_rate", "std_success", 100.0))
     for k, (label, g) in enumerate(df.groupby(groups, sort=True)):
-        colour = OKABE_ITO[k % len(OKABE_ITO)]
         name = "mean ± 1 SD across runs" + ("" if label == "all" else f" ({label})")
-        ret.errorbar(
-            g["sigma"],
-            g["mean_return"],
-            yerr=g["std_return"],
-            color=colour,
-            marker="o",
-            capsize=3,
-            label=name,
-        )
-        succ.errorbar(
-            g["sigma"],
-            100 * g["success_rate"],
-            yerr=100 * g["std_success"],
-            color=colour,
-            marker="s",
-            capsize=3,
-            label=name,
-        )
+        for ax, mean, std, scale in panels:
+            style = {"color": OKABE_ITO[k % len(OKABE_ITO)], "marker": "o", "capsize": 3}
+            ax.errorbar(g["sigma"], scale * g[mean], yerr=scale * g[std], label=name, **style)
     ret.set_ylabel("mean return per episode")
     succ.set_ylabel("success rate (%)")
     for ax, what in ((ret, "Mean return"), (succ, "Success rate")):
@@ -376,7 +338,8 @@ def pick_best_medium_worst(
         rest = df.drop(index=[best, worst]) if len(df) > 2 else df
         mid = int((rest["mean_return"] - df["mean_return"].median()).abs().idxmin())
     cols = [k for k in keys if k in df and k != "experiment"]
+    plain = df[cols].astype(object)  # numpy scalars -> Python values
     return {
-        role: {k: df.at[i, k].item() if hasattr(df.at[i, k], "item") else df.at[i, k] for k in cols}
+        role: plain.loc[i].to_dict()
         for role, i in (("best", best), ("medium", mid), ("worst", worst))
     }
