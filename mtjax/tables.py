@@ -34,6 +34,11 @@ def teacher_columns(df: pd.DataFrame, prefix: str = ADVISED_PREFIX) -> list[str]
     return sorted(cols, key=lambda c: int(c[len(prefix) :]))
 
 
+def present_keys(df: pd.DataFrame, keys: Sequence[str]) -> list[str]:
+    """The configuration keys that ``df`` has, in order (absent keys are simply not split on)."""
+    return [k for k in keys if k in df.columns]
+
+
 def config_labels(df: pd.DataFrame, keys: Sequence[str] = DEFAULT_KEYS) -> pd.Series:
     """Readable configuration labels such as ``"rho=0.6,omega=0.8"``.
 
@@ -107,7 +112,7 @@ def run_table(
         teacher's advised steps over the run's advised steps, NaN without advice) and
         ``recovery_episodes``.
     """
-    run_keys = [*keys, "seed"]
+    run_keys = [*present_keys(episodes, keys), "seed"]
     ordered = episodes.sort_values([*run_keys, "episode"], kind="stable")
     grouped = ordered.groupby(run_keys, sort=True, dropna=False)
     counts = ["advised", *teacher_columns(episodes)]
@@ -170,7 +175,7 @@ def summary_table(runs: pd.DataFrame, keys: Sequence[str] = DEFAULT_KEYS) -> pd.
         (totals), ``share_T*`` (from the summed counts), ``selection_diversity`` (normalised
         entropy of those shares) and ``recovery_episodes`` (mean over runs, ignoring NaN).
     """
-    grouped = runs.groupby(list(keys), sort=True, dropna=False)
+    grouped = runs.groupby(present_keys(runs, keys), sort=True, dropna=False)
     counts = ["steps", "advised", *teacher_columns(runs)]
     summary = grouped.agg(
         n_runs=("seed", "size"),
@@ -227,6 +232,7 @@ def learning_curve(
         ``success_rate``, ``success_lo``, ``success_hi`` and ``window``. The bounds are NaN with
         fewer than two seeds.
     """
+    keys = present_keys(episodes, keys)
     run_keys = [*keys, "seed"]
     cols = [*run_keys, "episode", "return", "success"]
     df = episodes[cols].sort_values([*run_keys, "episode"], kind="stable")

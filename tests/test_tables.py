@@ -177,6 +177,8 @@ def test_extra_and_missing_keys_are_kept(episodes):
     assert len(runs) == 24 and runs["sigma"].isna().all()  # NaN keys are not dropped
     summary = summary_table(runs, keys=keys)
     assert len(summary) == 12 and (summary["n_runs"] == 2).all()
+    lean = run_table(episodes.drop(columns=["sigma", "drift_interval"]))  # absent keys skipped
+    assert len(lean) == 24 and lean["recovery_episodes"].isna().all()  # no τ: no recovery
 
 
 def test_moving_average_by_hand():
