@@ -17,6 +17,8 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from mtjax.consistency import printed_unit
+from mtjax.consistency_report import consistency_markdown
 from mtjax.measures import QUANTITIES, Measured, measure
 
 REPRODUCED = "reproduced"
@@ -64,14 +66,6 @@ class Claim:
         """The last printed digit's unit: 0.01 for 93.16, 1 for 159."""
         values = self.claimed if isinstance(self.claimed, tuple) else (self.claimed,)
         return min(printed_unit(v) for v in values)
-
-
-def printed_unit(value: float) -> float:
-    """Unit of the last digit of a number as written: 1 for 66, 0.1 for 85.0, 0.01 for 9.23."""
-    if isinstance(value, (int, np.integer)):
-        return 1.0
-    text = repr(float(value))
-    return 10.0 ** -len(text.split(".")[1]) if "." in text and "e" not in text else 1.0
 
 
 def load_claims(path: Path | None = None) -> tuple[dict, list[Claim]]:
@@ -263,7 +257,5 @@ def audit_markdown(
         "### Where the claims come from",
         sources_table(claims),
     ]
-    from mtjax.consistency import consistency_markdown
-
     parts.append(consistency_markdown(setup, claims, runs))
     return "\n\n".join(parts) + "\n"

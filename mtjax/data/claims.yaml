@@ -28,6 +28,12 @@ setup:
   episodes_per_run: 1000
   configurations: 25
   teachers: 5
+  drift_interval: 10
+  totals:
+    # Counts the paper prints, and the setup numbers whose product they should be.
+    - {text: "runs of the drift (or bias) experiment", claimed: 1250, product: [configurations, runs_per_config], where: "Sec. 4.1: \"totalling 1,250 independent experimental runs\""}
+    - {text: "training episodes of the drift experiment", claimed: 1250000, product: [configurations, runs_per_config, episodes_per_run], where: "Tab. 3: \"Total training episodes 1,250,000\""}
+    - {text: "episodes of the baseline", claimed: 50000, product: [runs_per_config, episodes_per_run], where: "Fig. 2 caption: \"18.1% success across 50,000 episodes\""}
   where: "Tab. 1 (hyperparameters), Tab. 3 (drift parameters)"
 
 claims:
