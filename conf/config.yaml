@@ -1,0 +1,28 @@
+# mtjax study config. The schema (types and defaults) is mtjax.config.Config; every key is
+# documented in docs/CONFIG.md. Choose a study with +exp=<name> (conf/exp/).
+defaults:
+  - schema
+  - env: drift
+  - agent: qlearning
+  - teachers: drift_specialists
+  - advice: grid
+  - selection: goal
+  - runs: default
+  - _self_
+
+experiment: custom  # the `experiment` column; each exp/*.yaml sets its own name
+parts: []           # composite experiments list their sub-experiments here (see exp/paper.yaml)
+
+report:
+  figures: true
+  audit: false
+
+hydra:
+  run:
+    dir: outputs/${experiment}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/${experiment}/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job_logging:
+    loggers:
+      jax: {level: WARNING}  # hides JAX's "Unable to initialize backend 'tpu'" notice

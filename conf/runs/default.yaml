@@ -1,0 +1,6 @@
+seeds: 50          # runs per configuration
+episodes: 1000     # episodes per run
+seed: 0            # experiment seed (teachers and every run key derive from it)
+chunk: 100         # episodes per compiled call (progress bar step); null: all at once
+block: null        # runs per compiled call; null: all (set it to bound memory)
+checkpoint: false  # save progress after every chunk in <run dir>/checkpoint, resume from it

@@ -1,0 +1,2 @@
+# argmax_i C_i, the sum of rewards credited to each teacher (the bias study).
+rule: cumulative

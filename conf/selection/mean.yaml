@@ -1,0 +1,2 @@
+# argmax_i of the mean credited reward per consultation.
+rule: mean
