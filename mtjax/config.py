@@ -27,6 +27,7 @@ from mtjax.validate import ConfigError, check_axes, check_counts, check_run_para
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 SCHEMA = "schema"
+COMPOSITE_KEYS = ("exp", "parts", "experiment")  # a composite's own, not passed on to its parts
 
 
 @dataclass
@@ -222,8 +223,9 @@ def compose_parts(
 
     A part is an experiment name (``drift``: composed as ``+exp=drift``) or a mapping
     ``{name, exp, overrides}``. Its overrides are ``+exp=<exp>``, then the command line's own
-    (all but its ``exp``), then the part's, then ``experiment=<name>``; a later override of a
-    key replaces an earlier one, so a part's variant setting wins over the command line.
+    (all but ``exp``, ``parts`` and ``experiment``), then the part's, then
+    ``experiment=<name>``; a later override of a key replaces an earlier one, so a part's
+    variant setting wins over the command line.
 
     Raises:
       ConfigError: if a part is malformed, names repeat, or a part has parts of its own.
@@ -232,7 +234,7 @@ def compose_parts(
     from hydra.core.global_hydra import GlobalHydra
 
     register_schema()
-    common = [o for o in overrides if _override_key(o) != "exp"]
+    common = [o for o in overrides if _override_key(o) not in COMPOSITE_KEYS]
     parts = [_part(p, i) for i, p in enumerate(cfg.parts)]
     names = [name for name, _, _ in parts]
     if len(set(names)) < len(names):

@@ -20,6 +20,7 @@ import pandas as pd
 from mtjax import figures as fig
 from mtjax.config import ExperimentSpec
 from mtjax.io import write_with
+from mtjax.stats import BASELINE
 from mtjax.tables import DEFAULT_KEYS, SHARE_PREFIX, config_labels, learning_curve, teacher_columns
 
 AUDIT_MODULE = "mtjax.audit"
@@ -62,7 +63,7 @@ def _figure_plan(spec: ExperimentSpec, baseline: str | None) -> list[tuple[str, 
     if spec.teachers is None and spec.drifts:
         tau = spec.constants["drift_interval"]
         plan.append(("baseline_curve", lambda p, c, s, r: fig.baseline_curve(c, p, tau, 20, name)))
-    if _grid(spec, "sigma") >= 2:
+    if _grid(spec, "sigma") >= 2 and spec.base.selection.rule == "goal":  # σ blurs goal rule only
         plan.append(("sigma", lambda p, c, s, r: fig.sigma_sweep(s, p, name)))
     return plan
 
@@ -83,7 +84,7 @@ def draw_figures(
     Returns:
       The paths written, in experiment order.
     """
-    baseline = next((s.name for s in specs if s.teachers is None and s.drifts), None)
+    baseline = BASELINE if any(s.name == BASELINE for s in specs) else None
     plans = {s.name: _figure_plan(s, baseline) for s in specs}
     wanted = {n for n, plan in plans.items() if any(_needs_curves(stem) for stem, _ in plan)}
     if wanted and baseline is not None:

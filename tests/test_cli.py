@@ -1,0 +1,280 @@
+"""The command line: every exp config composes into the spec's experiments, every option reaches
+the params, bad values are refused, and tiny end-to-end runs write every documented output."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.errors import ConfigCompositionException
+
+from mtjax import io, report, sweep
+from mtjax.config import CONF_DIR, build_experiments, register_schema
+from mtjax.errors import ConfigError
+from mtjax.tables import DEFAULT_KEYS, teacher_columns
+
+EXPS = sorted(p.stem for p in (CONF_DIR / "exp").glob("*.yaml"))
+TINY = [
+    "runs.seeds=2",
+    "runs.episodes=5",
+    "runs.chunk=5",
+    "teachers.episodes=20",
+    "advice.rho=[0.5,1.0]",
+    "advice.omega=[0.5,1.0]",
+    "advice.sigma=[0.0,1.0]",
+]
+FILES = ["episodes.parquet", "runs.csv", "summary.csv", "stats.json", "report.md"]
+FILES += ["config.yaml", "meta.json"]
+EPISODE_COLS = [*DEFAULT_KEYS, "seed", "episode", "return", "success", "length", "advised"]
+RUN_COLS = [*DEFAULT_KEYS, "seed", "mean_return", "success_rate", "mean_length", "advised_share"]
+SUMMARY_COLS = [*DEFAULT_KEYS, "n_runs", "mean_return", "std_return", "success_rate"]
+SUMMARY_COLS += ["std_success", "mean_length", "recovery_episodes"]
+
+
+def composed(*overrides: str):
+    register_schema()
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        return compose("config", overrides=list(overrides))
+
+
+def specs(*overrides: str):
+    return build_experiments(composed(*overrides), overrides)
+
+
+def test_every_exp_matches_the_spec_table():
+    assert {"drift", "bias", "baseline", "uncertainty", "paper"} <= set(EXPS)
+    got = {s.name: s for s in specs("+exp=paper")}
+    assert list(got) == ["drift", "bias", "baseline", "uncertainty"]
+    for s in got.values():
+        assert (s.seeds, s.base.n_episodes, s.teacher_episodes) == (50, 1000, 1000)
+        assert not s.per_run_teachers
+    grid = [0.2, 0.4, 0.6, 0.8, 1.0]
+    for name, rule in (("drift", "goal"), ("bias", "cumulative")):
+        assert got[name].axes == {"rho": grid, "omega": grid, "sigma": [0.0]}
+        assert got[name].base.selection.rule == rule
+        assert got[name].teachers.n_teachers == 5
+    assert got["drift"].drifts and not got["bias"].drifts
+    assert got["bias"].constants["drift_interval"] == 0
+    assert got["drift"].constants["drift_interval"] == 10
+    assert got["baseline"].teachers is None and got["baseline"].constants["rho"] == 0.0
+    assert got["uncertainty"].axes["sigma"] == [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
+    assert got["uncertainty"].n_configs == 7
+    bias = got["bias"].teachers
+    np.testing.assert_allclose(bias.reward.goal, [100, 10, 10, 10, 5])
+    np.testing.assert_allclose(bias.eps_start, [0.10, 0.15, 0.20, 0.25, 0.30])
+    assert not bias.random_start and tuple(map(tuple, bias.start.tolist()))[3] == (3, 3)
+    for name in EXPS:  # every exp file composes on its own, one experiment or several parts
+        assert specs(f"+exp={name}")
+
+
+def test_every_option_reaches_the_params():
+    (s,) = specs(
+        "+exp=bias",
+        "agent.random_ties=false",
+        "agent.bootstrap_timeout=true",
+        "agent.alpha=0.3",
+        "agent.gamma=0.5",
+        "agent.eps_start=0.4",
+        "agent.eps_final=0.05",
+        "agent.eps_decay=0.9",
+        "selection=ucb",
+        "selection.ucb_c=2.5",
+        "selection.random_ties=true",
+        "selection.credit_selected=true",
+        "advice.sigma_per_episode=true",
+        "teachers.per_run=true",
+        "env.random_start=false",
+        "env.start=[1,2]",
+        "env.height=12",
+        "env.width=11",
+        "env.max_steps=30",
+        "env.reward.timeout=-5",
+        "env.goals=[[5,6]]",
+        "runs.seed=7",
+    )
+    p = s.base
+    assert not p.agent.random_ties and p.agent.bootstrap_timeout
+    np.testing.assert_allclose(
+        [p.agent.alpha, p.agent.gamma, p.agent.eps_start, p.agent.eps_final, p.agent.eps_decay],
+        [0.3, 0.5, 0.4, 0.05, 0.9],
+    )
+    assert (p.selection.rule, p.selection.random_ties, p.selection.credit_selected) == (
+        "ucb",
+        True,
+        True,
+    )
+    assert float(p.selection.ucb_c) == 2.5
+    assert p.advice.sigma_per_episode and s.per_run_teachers and s.seed == 7
+    assert not p.env.random_start and p.env.start.tolist() == [1, 2]
+    assert (p.env.height, p.env.width, p.env.max_steps) == (12, 11, 30)
+    assert float(p.env.reward.timeout) == -5.0 and p.goals.tolist() == [[5, 6]]
+    (d,) = specs("+exp=drift", "env.drift_interval=5", "selection=softmax")
+    assert int(d.base.drift_interval) == 5 and d.constants["drift_interval"] == 5
+    assert d.base.selection.rule == "softmax"
+
+
+@pytest.mark.parametrize(
+    "override",
+    ["runs.bogus=1", "runs.seeds=many", "agent.random_ties=maybe", "teachers=nobody"],
+)
+def test_unknown_keys_and_wrong_types_are_refused(override):
+    with pytest.raises(ConfigCompositionException):
+        composed("+exp=drift", override)
+
+
+@pytest.mark.parametrize(
+    ("override", "key"),
+    [
+        ("advice.rho=[0.5,1.5]", "advice.rho"),
+        ("advice.omega=[]", "advice.omega"),
+        ("selection.rule=best", "selection.rule"),
+        ("runs.seeds=0", "runs.seeds"),
+        ("env.goals=[[0,10]]", "env.goals[0]"),
+    ],
+)
+def test_values_out_of_range_name_their_key(override, key):
+    with pytest.raises(ConfigError) as err:
+        specs("+exp=drift", override)
+    assert err.value.key == key
+
+
+def test_parts_compose_with_the_command_line_and_their_own_overrides():
+    variant = "{name:bias_ties,exp:bias,overrides:['selection.random_ties=true','runs.seeds=3']}"
+    got = specs("+exp=paper", f"parts=[baseline,{variant}]", "runs.seeds=4")
+    assert [s.name for s in got] == ["baseline", "bias_ties"]
+    base, ties = got
+    assert base.seeds == 4 and ties.seeds == 3  # the part's own setting wins
+    assert ties.base.selection.random_ties and ties.base.selection.rule == "cumulative"
+    assert ties.constants["experiment"] == "bias_ties"
+    assert "selection.random_ties=true" in ties.overrides
+
+
+def test_parts_must_be_well_formed():
+    with pytest.raises(ConfigError):
+        specs("+exp=paper", "parts=[bias,bias]")
+    with pytest.raises(ConfigError):
+        specs("+exp=paper", "parts=[paper]")
+
+
+def test_atomic_write_leaves_nothing_on_failure(tmp_path):
+    def fail(path):
+        path.write_text("half")
+        raise RuntimeError("interrupted")
+
+    with pytest.raises(RuntimeError):
+        io.write_with(tmp_path / "runs.csv", fail)
+    assert list(tmp_path.iterdir()) == []
+    io.write_text(tmp_path / "a.md", "whole")
+    assert [p.name for p in tmp_path.iterdir()] == ["a.md"]
+
+
+def test_report_appends_the_audit_only_when_asked(monkeypatch):
+    fake = types.ModuleType("mtjax.audit")
+    fake.__spec__ = types.SimpleNamespace(name="mtjax.audit")
+    fake.audit_markdown = lambda outdir, runs, summary, stats: "## Claims vs measured"
+    monkeypatch.setitem(sys.modules, "mtjax.audit", fake)
+    monkeypatch.setattr(report, "SECTIONS", (lambda inputs: "# Study",))
+    inputs = report.ReportInputs("paper", Path("."), (), None, None, {}, {}, ())
+    assert report.build_report(inputs, audit=False) == "# Study\n"
+    assert report.build_report(inputs, audit=True).endswith("## Claims vs measured\n")
+
+
+def check_outputs(outdir: Path, experiments: set[str]) -> None:
+    """Every output exists, tables have their columns, one row per run or configuration."""
+    for name in FILES:
+        assert (outdir / name).is_file(), name
+    assert not list(outdir.glob(".*.tmp*")) and not list(outdir.glob(".*episodes*"))
+    episodes = pd.read_parquet(outdir / "episodes.parquet")
+    runs = pd.read_csv(outdir / "runs.csv")
+    summary = pd.read_csv(outdir / "summary.csv")
+    assert set(episodes["experiment"]) == set(runs["experiment"]) == experiments
+    for frame, cols in ((episodes, EPISODE_COLS), (runs, RUN_COLS), (summary, SUMMARY_COLS)):
+        assert set(cols) <= set(frame.columns)
+    run_keys = [*DEFAULT_KEYS, "seed"]
+    assert len(runs) == len(episodes.groupby(run_keys, dropna=False))
+    assert len(summary) == len(runs.groupby(list(DEFAULT_KEYS), dropna=False))
+    assert (summary["n_runs"] == 2).all()
+    shares = runs[teacher_columns(runs, "share_T")]
+    advised = runs["advised"] > 0
+    np.testing.assert_allclose(shares[advised].sum(axis=1), 1.0)
+    assert shares[~advised].isna().all().all()
+    stats = json.loads((outdir / "stats.json").read_text())
+    assert set(stats) == experiments
+    meta = json.loads((outdir / "meta.json").read_text())
+    assert set(meta["experiments"]) == experiments and meta["wall_s"]["compile_run"] > 0
+    text = (outdir / "report.md").read_text()
+    for png in (outdir / "figures").glob("*.png"):
+        assert png.stat().st_size > 10_000 and f"figures/{png.name}" in text
+
+
+def figure_names(outdir: Path) -> set[str]:
+    return {p.stem for p in (outdir / "figures").glob("*.png")}
+
+
+def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    cmd = [sys.executable, "-m", "mtjax.sweep", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env, timeout=300)
+
+
+@pytest.mark.e2e
+def test_cli_runs_bias_into_the_run_dir(tmp_path):
+    out = tmp_path / "run"
+    done = cli("+exp=bias", *TINY, f"hydra.run.dir={out}", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    check_outputs(out, {"bias"})
+    assert figure_names(out) == {"selection_bias", "heatmap_bias"}
+    assert str(out) in done.stdout and "bias" in done.stdout
+
+
+@pytest.mark.e2e
+def test_cli_refuses_a_bad_value_in_one_line(tmp_path):
+    done = cli("+exp=bias", "advice.rho=[2.0]", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
+    assert done.returncode == 2
+    assert "advice.rho = 2.0 is not allowed" in done.stdout + done.stderr
+    assert "Traceback" not in done.stderr
+
+
+@pytest.mark.e2e
+def test_multirun_writes_one_result_set_per_drift_interval(tmp_path):
+    sweep_dir = tmp_path / "multi"
+    args = ["-m", "+exp=drift", "env.drift_interval=5,10", *TINY, "report.figures=false"]
+    done = cli(*args, f"hydra.sweep.dir={sweep_dir}", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    taus = set()
+    for job in ("0", "1"):
+        check_outputs(sweep_dir / job, {"drift"})
+        taus |= set(pd.read_csv(sweep_dir / job / "summary.csv")["drift_interval"])
+    assert taus == {5, 10}
+
+
+@pytest.mark.e2e
+@pytest.mark.parametrize("exp", ["drift", "baseline", "uncertainty", "paper"])
+def test_each_exp_end_to_end_in_process(exp, tmp_path):
+    overrides = [f"+exp={exp}", *TINY, "report.audit=false"]
+    study = sweep.run(composed(*overrides), tmp_path, overrides)
+    names = {s.name for s in study.specs}
+    check_outputs(tmp_path, names)
+    figs = figure_names(tmp_path)
+    if "drift" in names:
+        assert {"selection_drift", "heatmap_drift", "trajectories_drift"} <= figs
+    if "uncertainty" in names:
+        assert "sigma_uncertainty" in figs
+    if "baseline" in names:
+        assert "baseline_curve_baseline" in figs
+        runs = pd.read_csv(tmp_path / "runs.csv")
+        base = runs[runs["experiment"] == "baseline"]
+        assert (base["rho"] == 0).all() and (base["advised"] == 0).all()
+    if exp == "paper":
+        assert names == {"drift", "bias", "baseline", "uncertainty"}
+        assert math.isfinite(study.stats["drift"]["cohens_d"]["d"])
+    assert "best config" in sweep.summary_text(study)
