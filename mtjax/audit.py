@@ -244,7 +244,8 @@ def audit_markdown(
         Markdown text starting with a level-2 heading.
     """
     setup, claims = load_claims()
-    table = measure_claims(runs, claims, bias_profiles_context(), n_resamples=n_resamples)
+    context = bias_profiles_context()
+    table = measure_claims(runs, claims, context, n_resamples=n_resamples)
     counts = table["verdict"].value_counts()
     tally = ", ".join(
         f"{counts.get(v, 0)} {v}" for v in (REPRODUCED, NOT_REPRODUCED, NOT_COMPARABLE)
@@ -258,4 +259,7 @@ def audit_markdown(
         sources_table(claims),
     ]
     parts.append(consistency_markdown(setup, claims, runs))
-    return "\n\n".join(parts) + "\n"
+    from mtjax.ablation import ablation_markdown  # imports this module
+
+    parts.append(ablation_markdown(Path(outdir), runs, context, n_resamples=n_resamples // 2))
+    return "\n\n".join(p for p in parts if p) + "\n"
