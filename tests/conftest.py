@@ -1,0 +1,61 @@
+"""Suite-wide settings and helpers.
+
+Every test runs with JAX's key-reuse checker on, so a kernel that consumes one key twice fails
+wherever it is exercised. Statistical assertions derive their bounds from the sample size with
+:func:`binomial_bound`.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+
+import mtjax
+from mtjax.execute import experiment_keys, train_shared
+
+jax.config.update("jax_debug_key_reuse", True)
+
+Z = 5.0  # z-score of every statistical bound: a false failure has probability below 1e-6
+
+
+def binomial_bound(n: int, p: float, z: float = Z) -> tuple[float, float]:
+    """``p ± z·sqrt(p(1−p)/n)``: where the share of successes in ``n`` Bernoulli(p) trials lies.
+
+    Args:
+      n: number of trials.
+      p: success probability.
+      z: half-width in standard errors.
+
+    Returns:
+      ``(low, high)`` bounds of the observed share.
+    """
+    half = z * math.sqrt(p * (1.0 - p) / n)
+    return p - half, p + half
+
+
+def assert_share(successes: int, n: int, p: float, z: float = Z) -> None:
+    """Asserts that ``successes / n`` lies within :func:`binomial_bound` of ``p``."""
+    low, high = binomial_bound(n, p, z)
+    share = successes / n
+    assert low <= share <= high, f"share {share:.4f} of n={n} outside [{low:.4f}, {high:.4f}]"
+
+
+# --- shared drift setup: one compiled teacher training and one compiled run for several files ---
+
+DRIFT_SEED = 7  # the experiment seed of the shared drift teachers
+DRIFT_EPISODES = 20  # episodes per student run in the drift tests
+TEACHER_EPISODES = 1000  # the study's teacher training length
+
+
+def drift_base():
+    """Default drift run params, shortened to ``DRIFT_EPISODES`` episodes."""
+    return mtjax.drift_run(n_episodes=DRIFT_EPISODES)
+
+
+@functools.cache
+def drift_teachers():
+    """The five drift specialists as ``run_grid(seed=DRIFT_SEED)`` trains them."""
+    _, teachers_root = experiment_keys(DRIFT_SEED)
+    return train_shared(teachers_root, mtjax.drift_specialists(), drift_base(), TEACHER_EPISODES)
