@@ -24,6 +24,7 @@ from mtjax.stats import BASELINE
 from mtjax.tables import DEFAULT_KEYS, SHARE_PREFIX, config_labels, learning_curve, teacher_columns
 
 AUDIT_MODULE = "mtjax.audit"
+LEGEND_PARAMETERS = ("r_goal", "r_step")  # teacher rewards named in the selection figure
 
 
 class ReportInputs(NamedTuple):
@@ -45,7 +46,8 @@ def _figure_plan(spec: ExperimentSpec, baseline: str | None) -> list[tuple[str, 
     """``(file stem, draw(path, curves, summary, runs))`` of each figure the experiment has data
     for; ``curves`` is its learning curve (with the baseline's) or None where none is needed."""
     name, plan = spec.name, []
-    profiles = spec.reward_parameters() if spec.uses_scores else None
+    rewards = spec.reward_parameters() if spec.uses_scores else None
+    profiles = {k: rewards[k] for k in LEGEND_PARAMETERS} if rewards else None
     if spec.teachers is not None and spec.teachers.n_teachers >= 2:
         plan.append(
             ("selection", lambda p, c, s, r: fig.selection_distribution(r, p, name, profiles))
@@ -126,7 +128,7 @@ def _experiments(inputs: ReportInputs) -> str:
                 "seeds": s.seeds,
                 "episodes": s.base.n_episodes,
                 "drift every": s.constants["drift_interval"] or "no drift",
-                "compile + run (s)": round(times["compile_run_s"], 1),
+                "compile + run (s)": f"{times['compile_run_s']:.1f}",
             }
         )
     lines = [f"# Study `{inputs.name}`", "", f"Outputs in `{inputs.outdir}`.", ""]
@@ -142,13 +144,19 @@ def _summary_of(inputs: ReportInputs, name: str) -> pd.DataFrame:
     return pd.concat([config_labels(rows).rename("configuration"), table], axis=1)
 
 
+def _p(p: float | None) -> str:
+    if p is None:
+        return "p undefined"
+    return "p < 0.001" if p < 0.001 else f"p = {p:.3f}"
+
+
 def _stats_lines(stats: dict | None) -> list[str]:
     if not stats:
         return []
     lines = []
     if stats.get("anova"):
         terms = ", ".join(
-            f"{k}: F={v['F']:.2f}, p={v['p']:.3g}, η²={v['eta_sq']:.3f}"
+            f"{k}: F={v['F']:.2f}, {_p(v['p'])}, η²={v['eta_sq']:.3f}"
             for k, v in stats["anova"].items()
             if k != "residual" and v.get("F") is not None
         )
@@ -158,7 +166,7 @@ def _stats_lines(stats: dict | None) -> list[str]:
         lines.append(f"- Tukey HSD: {n_sig} of {len(stats['tukey'])} pairs differ (α = 0.05)")
     if stats.get("cohens_d") and stats["cohens_d"].get("d") is not None:
         d = stats["cohens_d"]
-        lines.append(f"- Best ({d['config']['label']}) vs baseline: d={d['d']:.2f}, p={d['p']:.3g}")
+        lines.append(f"- Best ({d['config']['label']}) vs baseline: d={d['d']:.2f}, {_p(d['p'])}")
     if stats.get("selection"):
         sel = stats["selection"]
         shares = ", ".join(f"{k} {100 * v:.1f}%" for k, v in sel["shares"].items())
@@ -166,7 +174,7 @@ def _stats_lines(stats: dict | None) -> list[str]:
         lines.append(f"- Selection shares: {shares}; χ²={g['chi2']:.1f}, V={g['cramers_v']:.3f}")
     for param, r in (stats.get("pearson") or {}).items():
         if r.get("r") is not None:
-            lines.append(f"- Pearson r({param}, share) = {r['r']:.3f} (p={r['p']:.3g})")
+            lines.append(f"- Pearson r({param}, share) = {r['r']:.3f} ({_p(r['p'])})")
     return lines
 
 
@@ -182,7 +190,7 @@ def _results(inputs: ReportInputs) -> str:
 
 
 def _timings(inputs: ReportInputs) -> str:
-    wall = pd.DataFrame([{k: round(v, 1) for k, v in inputs.meta["wall_s"].items()}])
+    wall = pd.DataFrame([{k: f"{v:.1f}" for k, v in inputs.meta["wall_s"].items()}])
     return "## Wall times (s)\n\n" + markdown_table(wall)
 
 
