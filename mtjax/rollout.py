@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from mtjax import env as gw
+from mtjax import prng
 from mtjax.advice import AdviceParams, advise, perceived_goal
 from mtjax.qlearning import AgentParams, epsilon, epsilon_greedy, q_update
 from mtjax.selection import Scores, SelectionParams, credit, init_scores, select
@@ -81,6 +82,24 @@ def episode_goal(episode: Array, params: RunParams) -> Array:
 
 def draw_noise(key: PRNGKey, params: RunParams, goal_noise: bool) -> EpisodeNoise:
     """Draws all of an episode's random numbers in three bulk calls."""
+    if not prng.supported(key):
+        return _draw_noise_generic(key, params, goal_noise)
+    raw = prng.words(key)
+    k_start, k_uniform, k_goal = (prng.split_one(raw, i) for i in range(3))
+    steps = params.env.max_steps
+    counters = jnp.arange(steps * N_UNIFORMS, dtype=jnp.uint32).reshape(steps, N_UNIFORMS)
+    uniforms = prng.uniform(k_uniform, counters)
+    if not goal_noise:
+        offset = jnp.zeros((steps, 2), jnp.float32)
+    elif params.advice.sigma_per_episode:
+        offset = jnp.broadcast_to(prng.normal(k_goal, jnp.arange(2, dtype=jnp.uint32)), (steps, 2))
+    else:
+        offset = prng.normal(k_goal, jnp.arange(steps * 2, dtype=jnp.uint32).reshape(steps, 2))
+    return EpisodeNoise(prng.uniform(k_start, jnp.uint32(0)), uniforms, offset)
+
+
+def _draw_noise_generic(key: PRNGKey, params: RunParams, goal_noise: bool) -> EpisodeNoise:
+    """:func:`draw_noise` through ``jax.random``, for keys :mod:`mtjax.prng` cannot compute."""
     k_start, k_uniform, k_goal = jax.random.split(key, 3)
     steps = params.env.max_steps
     uniforms = jax.random.uniform(k_uniform, (steps, N_UNIFORMS))
