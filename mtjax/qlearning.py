@@ -57,6 +57,10 @@ def epsilon(episode: Array, params: AgentParams) -> Array:
 def greedy(q_s: Array, u: Array, random_ties: bool) -> Array:
     """``argmax`` over actions, ties broken uniformly with the uniform ``u`` or by lowest index.
 
+    Written out over the (static, small) last axis: XLA on CPU runs a reduction over four
+    values as a separate library call per step, several times slower than these few
+    elementwise operations, which fuse with their neighbours.
+
     Args:
       q_s: (n_actions,) values of one state.
       u: () float32 uniform in [0, 1); picks among tied maxima.
@@ -65,12 +69,33 @@ def greedy(q_s: Array, u: Array, random_ties: bool) -> Array:
     Returns:
       () int32 action.
     """
+    top = row_max(q_s)
+    best = [q_s[..., i] == top for i in range(q_s.shape[-1])]
     if not random_ties:
-        return jnp.argmax(q_s).astype(jnp.int32)
-    best = q_s == jnp.max(q_s)
-    k = jnp.floor(u * jnp.sum(best)).astype(jnp.int32)  # which of the tied actions
-    rank = jnp.cumsum(best) - 1
-    return jnp.argmax(best & (rank == k)).astype(jnp.int32)
+        return _first(best)
+    count = sum(b.astype(jnp.int32) for b in best)
+    k = jnp.floor(u * count).astype(jnp.int32)  # which of the tied actions
+    action, rank = jnp.int32(0), jnp.int32(-1)
+    for i, b in enumerate(best):
+        rank = rank + b.astype(jnp.int32)
+        action = jnp.where(b & (rank == k), jnp.int32(i), action)
+    return action
+
+
+def row_max(q_s: Array) -> Array:
+    """``max`` over the last (small) axis, written out elementwise."""
+    m = q_s[..., 0]
+    for i in range(1, q_s.shape[-1]):
+        m = jnp.maximum(m, q_s[..., i])
+    return m
+
+
+def _first(flags: list[Array]) -> Array:
+    """() int32 index of the first True flag (0 if none), as ``argmax`` of booleans gives."""
+    index = jnp.int32(0)
+    for i in reversed(range(len(flags))):
+        index = jnp.where(flags[i], jnp.int32(i), index)
+    return index
 
 
 def epsilon_greedy(
@@ -105,7 +130,33 @@ def q_update(
     Returns:
       The updated table.
     """
-    q_tm1 = q[s_tm1, a_tm1]
-    target = r_t + jnp.where(terminal_t, 0.0, params.gamma * jnp.max(q[s_t]))
+    return q_update_rows(q, s_tm1, a_tm1, q[s_tm1], r_t, q[s_t], terminal_t, params, apply)
+
+
+def q_update_rows(
+    q: Array,
+    s_tm1: Array,
+    a_tm1: Array,
+    row_tm1: Array,
+    r_t: Array,
+    row_t: Array,
+    terminal_t: Array,
+    params: AgentParams,
+    apply: Array | bool = True,
+) -> Array:
+    """:func:`q_update` from the rows ``Q[s_tm1]`` and ``Q[s_t]`` the caller already holds.
+
+    Saves the two gathers of :func:`q_update`; the arithmetic is the same, so the result is too.
+    """
+    q_tm1 = pick(row_tm1, a_tm1)
+    target = r_t + jnp.where(terminal_t, 0.0, params.gamma * row_max(row_t))
     new = q_tm1 + params.alpha * (target - q_tm1)
     return q.at[s_tm1, a_tm1].set(jnp.where(apply, new, q_tm1))
+
+
+def pick(row: Array, index: Array) -> Array:
+    """``row[index]`` over a small last axis, as a chain of selects instead of a gather."""
+    value = row[..., 0]
+    for i in range(1, row.shape[-1]):
+        value = jnp.where(index == i, row[..., i], value)
+    return value

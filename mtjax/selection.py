@@ -120,8 +120,9 @@ def select(
       () int32 teacher index.
     """
     if params.rule == "goal":
-        dist = jnp.sum(jnp.abs(teacher_goals.astype(jnp.float32) - goal_seen), axis=-1)
-        return jnp.argmin(dist).astype(jnp.int32)
+        gap = jnp.abs(teacher_goals.astype(jnp.float32) - goal_seen)
+        dist = gap[..., 0] + gap[..., 1]  # |·|₁ written out: no reduction call per step
+        return greedy(-dist, u, random_ties=False)  # the first nearest, as argmin gives
     values = score_values(scores, params)
     if params.rule == "softmax":
         logits = (values - jnp.max(values)) / params.temperature
