@@ -17,9 +17,10 @@ import pytest
 from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 
-from mtjax import io, report, sweep
+from mtjax import io, pipeline, report, sweep
 from mtjax.config import CONF_DIR, build_experiments, register_schema
 from mtjax.errors import ConfigError
+from mtjax.study import run_grid
 from mtjax.tables import DEFAULT_KEYS, teacher_columns
 
 EXPS = sorted(p.stem for p in (CONF_DIR / "exp").glob("*.yaml"))
@@ -278,3 +279,20 @@ def test_each_exp_end_to_end_in_process(exp, tmp_path):
         assert names == {"drift", "bias", "baseline", "uncertainty"}
         assert math.isfinite(study.stats["drift"]["cohens_d"]["d"])
     assert "best config" in sweep.summary_text(study)
+
+
+@pytest.mark.e2e
+def test_pipeline_teachers_are_those_run_grid_would_train(tmp_path):
+    (spec,) = specs("+exp=bias", *TINY)
+    episodes, times = pipeline.run_experiment(spec, tmp_path)
+    direct = run_grid(
+        spec.base,
+        spec.axes,
+        seeds=spec.seeds,
+        seed=spec.seed,
+        teachers=spec.teachers,
+        teacher_episodes=spec.teacher_episodes,
+        chunk=spec.chunk,
+    )
+    pd.testing.assert_frame_equal(episodes, direct.to_dataframe(**spec.constants))
+    assert times["teacher_training_s"] > 0 and times["compile_run_s"] >= times["compile_s"]
