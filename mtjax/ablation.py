@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from mtjax.audit import REPRODUCED, Claim, load_claims, measure_claims
+from mtjax.audit import NOT_COMPARABLE, REPRODUCED, Claim, load_claims, measure_claims
 from mtjax.tables import teacher_columns
 
 DEFAULT = "spec default"
@@ -99,6 +99,8 @@ def measure_readings(
 def changes(table: pd.DataFrame) -> pd.DataFrame:
     """Claims a reading changes: verdict differs from the default's, or the 95% CIs are disjoint.
 
+    Claims that are not comparable under the reading or the default are left out.
+
     Returns:
         One row per (reading, claim) that changed: ``reading``, ``id``, ``default``,
         ``default_verdict``, ``value``, ``low``, ``high``, ``verdict``, ``how``.
@@ -109,6 +111,8 @@ def changes(table: pd.DataFrame) -> pd.DataFrame:
         if r.id not in base.index:
             continue
         b = base.loc[r.id]
+        if NOT_COMPARABLE in (r.verdict, b["verdict"]):
+            continue
         disjoint = r.low > b["high"] or r.high < b["low"]
         flipped = r.verdict != b["verdict"]
         if disjoint or flipped:
@@ -194,6 +198,35 @@ def changes_markdown(changed: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
+@dataclasses.dataclass(frozen=True)
+class Ablation:
+    """The measured ablation: parts, claims per reading, and the bias study's selection."""
+
+    parts: list[Part]
+    table: pd.DataFrame  # measure_readings
+    selection: list[dict]  # selection_by_reading
+
+    @property
+    def changed(self) -> pd.DataFrame:
+        return changes(self.table)
+
+    def t4(self) -> pd.DataFrame:
+        """The T4-share claim under every reading, indexed by reading."""
+        return self.table[self.table["id"] == BIAS_SHARE].set_index("reading")
+
+
+def measure_ablation(
+    outdir: Path, runs: pd.DataFrame, context: dict, n_resamples: int = 1000
+) -> Ablation | None:
+    """Measures every reading of an ablation output; None if it has one reading only."""
+    parts = parts_of(outdir, runs)
+    if len({p.reading for p in parts}) < 2:
+        return None
+    _, claims = load_claims()
+    table = measure_readings(runs, parts, claims, context, n_resamples=n_resamples)
+    return Ablation(parts, table, selection_by_reading(runs, parts))
+
+
 def ablation_markdown(
     outdir: Path, runs: pd.DataFrame, context: dict, n_resamples: int = 1000
 ) -> str:
@@ -208,12 +241,13 @@ def ablation_markdown(
     Returns:
         Markdown starting with a level-2 heading, or "" if the output has one reading only.
     """
-    parts = parts_of(outdir, runs)
-    if len({p.reading for p in parts}) < 2:
-        return ""
-    _, claims = load_claims()
-    table = measure_readings(runs, parts, claims, context, n_resamples=n_resamples)
-    t4 = table[table["id"] == BIAS_SHARE].set_index("reading")
+    ablation = measure_ablation(outdir, runs, context, n_resamples)
+    return "" if ablation is None else markdown(ablation)
+
+
+def markdown(ablation: Ablation) -> str:
+    """The ablation section from a measured :class:`Ablation`."""
+    t4 = ablation.t4()
     verdicts = {
         r: f"{row.value:.1f}% [{row.low:.1f}, {row.high:.1f}]: {row.verdict}"
         for r, row in t4.iterrows()
@@ -224,18 +258,18 @@ def ablation_markdown(
         if reproduced
         else "No reading reproduces the paper's T4 share of 93.16%."
     )
-    parts_text = "\n".join(f"- `{p.name}`: {p.exp}, `{p.reading}`" for p in parts)
+    parts_text = "\n".join(f"- `{p.name}`: {p.exp}, `{p.reading}`" for p in ablation.parts)
     return "\n\n".join(
         [
             "## Open readings (ablation)",
             "Parts of this output:\n" + parts_text,
             "### Bias study: teacher selection under each reading",
-            selection_markdown(selection_by_reading(runs, parts), verdicts),
+            selection_markdown(ablation.selection, verdicts),
             answer,
             "### Which readings change which claims",
             "A reading *changes* a claim when its verdict differs from the spec default's or "
             "when the two 95% bootstrap CIs are disjoint. Claims are measured as in the claims "
             "table; a reading's missing experiments are taken from the default parts.",
-            changes_markdown(changes(table)),
+            changes_markdown(ablation.changed),
         ]
     )

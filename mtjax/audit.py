@@ -246,20 +246,38 @@ def audit_markdown(
     setup, claims = load_claims()
     context = bias_profiles_context()
     table = measure_claims(runs, claims, context, n_resamples=n_resamples)
-    counts = table["verdict"].value_counts()
-    tally = ", ".join(
-        f"{counts.get(v, 0)} {v}" for v in (REPRODUCED, NOT_REPRODUCED, NOT_COMPARABLE)
-    )
     parts = [
-        "## Claims vs measured",
-        f"{len(claims)} claims of the paper: {tally}.",
-        claims_table(claims, table),
-        RULE.format(n=n_resamples),
-        "### Where the claims come from",
-        sources_table(claims),
+        claims_markdown(claims, table, n_resamples),
+        consistency_markdown(setup, claims, runs),
     ]
-    parts.append(consistency_markdown(setup, claims, runs))
     from mtjax.ablation import ablation_markdown  # imports this module
 
     parts.append(ablation_markdown(Path(outdir), runs, context, n_resamples=n_resamples // 2))
     return "\n\n".join(p for p in parts if p) + "\n"
+
+
+def claims_markdown(claims: Sequence[Claim], table: pd.DataFrame, n_resamples: int) -> str:
+    """The claims section: tally, table, verdict rule and sources.
+
+    Args:
+        claims: The claims.
+        table: Their :func:`measure_claims` table.
+        n_resamples: Bootstrap resamples the table used (stated in the rule).
+
+    Returns:
+        Markdown starting with a level-2 heading.
+    """
+    counts = table["verdict"].value_counts()
+    tally = ", ".join(
+        f"{counts.get(v, 0)} {v}" for v in (REPRODUCED, NOT_REPRODUCED, NOT_COMPARABLE)
+    )
+    return "\n\n".join(
+        [
+            "## Claims vs measured",
+            f"{len(claims)} claims of the paper: {tally}.",
+            claims_table(claims, table),
+            RULE.format(n=n_resamples),
+            "### Where the claims come from",
+            sources_table(claims),
+        ]
+    )

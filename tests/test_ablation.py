@@ -15,7 +15,7 @@ import yaml
 from hydra import compose, initialize_config_dir
 
 from mtjax.ablation import DEFAULT, Part, changes, parse_parts, runs_of_reading
-from mtjax.audit import NOT_REPRODUCED, REPRODUCED
+from mtjax.audit import NOT_COMPARABLE, NOT_REPRODUCED, REPRODUCED
 from mtjax.config import CONF_DIR, build_experiments, register_schema
 from mtjax.mechanism import advice_by_episode, leader_share, score_runs, scores_figure
 
@@ -86,6 +86,8 @@ def test_changes_flags_disjoint_cis_and_flipped_verdicts_only():
         ("r", "b", 3.0, 2.0, 4.0, REPRODUCED),  # disjoint
         (DEFAULT, "c", 1.0, 0.5, 1.5, REPRODUCED),
         ("r", "c", 1.4, 1.0, 2.0, NOT_REPRODUCED),  # verdict flips
+        (DEFAULT, "d", np.nan, np.nan, np.nan, NOT_COMPARABLE),
+        ("r", "d", 3.0, 2.0, 4.0, REPRODUCED),  # nothing to compare with
     ]
     table = pd.DataFrame(rows, columns=["reading", "id", "value", "low", "high", "verdict"])
     got = changes(table).set_index("id")

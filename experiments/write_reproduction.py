@@ -1,0 +1,184 @@
+"""Writes docs/REPRODUCTION.md from the outputs of ``+exp=paper`` and ``+exp=ablation``.
+
+    python -m mtjax.sweep +exp=paper hydra.run.dir=outputs/paper
+    python -m mtjax.sweep +exp=ablation hydra.run.dir=outputs/ablation
+    python experiments/write_reproduction.py outputs/paper outputs/ablation
+
+Every number in the document comes from those outputs (runs.csv, meta.json, config.yaml) or from
+the mechanism runs this script does itself with ``mtjax.run_grid``; the paper's numbers come from
+``mtjax/data/claims.yaml``. Figures are copied to ``docs/figures/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from mtjax import ablation as ab
+from mtjax.audit import (
+    NOT_REPRODUCED,
+    REPRODUCED,
+    bias_profiles_context,
+    claims_markdown,
+    load_claims,
+    measure_claims,
+)
+from mtjax.consistency_report import consistency_markdown, pair_rows
+from mtjax.mechanism import READINGS, mechanism
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_FIGURES = {
+    "selection_bias.png": "Teacher selection in the bias study (spec defaults)",
+    "heatmap_drift.png": "Mean return over ρ × ω under drift",
+    "trajectories_drift.png": "Learning curves of the best, medium and worst drift configurations",
+    "baseline_curve_baseline.png": "Q-learning alone under drift",
+    "sigma_uncertainty.png": "Goal-perception noise σ",
+}
+
+
+def _wall(outdir: Path) -> str:
+    meta = json.loads((outdir / "meta.json").read_text())
+    env = meta["environment"]
+    return f"{meta['wall_s']['total']:.0f} s on {env['backend']} ({', '.join(env['devices'])})"
+
+
+def copy_figures(outdir: Path, figures: Path) -> list[str]:
+    """Copies the paper run's figures; markdown image lines of those that exist."""
+    figures.mkdir(parents=True, exist_ok=True)
+    lines = []
+    for name, caption in PAPER_FIGURES.items():
+        src = outdir / "figures" / name
+        if src.exists():
+            shutil.copyfile(src, figures / name)
+            lines.append(f"![{caption}](figures/{name})\n*{caption}.*")
+    return lines
+
+
+def shares_figure(selection: list[dict], path: Path) -> Path:
+    """Stacked bars: the bias study's teacher shares under every reading."""
+    colours = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7")
+    fig = Figure(figsize=(8.0, 0.45 * len(selection) + 1.6), layout="constrained")
+    ax = fig.subplots()
+    names = [r["reading"] for r in selection][::-1]
+    left = np.zeros(len(names))
+    shares = np.array([r["shares"] for r in selection][::-1]) * 100
+    for i in range(shares.shape[1]):
+        ax.barh(names, shares[:, i], left=left, color=colours[i % 5], label=f"T{i}")
+        left += shares[:, i]
+    ax.axvline(100 - 93.16, color="black", ls=":", lw=1)
+    ax.set_xlabel("% of advised steps (all 25 configurations × runs); dotted: paper's T4 share")
+    fig.legend(ncols=5, loc="outside upper center", fontsize=8)
+    ax.tick_params(axis="y", labelsize=8)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def top_teacher(row: dict) -> str:
+    i = int(np.argmax(row["shares"]))
+    return f"T{i} ({100 * row['shares'][i]:.1f}%)"
+
+
+def findings(table: pd.DataFrame, claims, setup, abl: ab.Ablation, lead: dict) -> list[str]:
+    """The headline findings, each sentence built from measured numbers."""
+    counts = table["verdict"].value_counts()
+    out = [
+        f"Of {len(table)} quantitative claims, {counts.get(REPRODUCED, 0)} are reproduced, "
+        f"{counts.get(NOT_REPRODUCED, 0)} are not and {counts.get('not comparable', 0)} are not "
+        "comparable under the spec's defaults (table below)."
+    ]
+    impossible = [r["claim"].id for r in pair_rows(setup, claims) if not r["possible"]]
+    out.append(
+        "The paper's own numbers are inconsistent: the (return, success) pairs "
+        f"{', '.join(f'`{i}`' for i in impossible)} cannot occur under its reward profile "
+        "(see Internal consistency)."
+    )
+    default = next(r for r in abl.selection if r["reading"] == ab.DEFAULT)
+    t4 = abl.t4()
+    out.append(
+        f"Under the spec defaults the bias study's selection is led by {top_teacher(default)}; "
+        f"T4 gets {t4.loc[ab.DEFAULT, 'value']:.1f}% (paper: 93.16%)."
+    )
+    for r in abl.selection:
+        if r["reading"] != ab.DEFAULT:
+            v = t4.loc[r["reading"]]
+            out.append(
+                f"`{r['reading']}`: led by {top_teacher(r)}; T4 {v.value:.1f}% "
+                f"[{v.low:.1f}, {v.high:.1f}], {v.verdict}."
+            )
+    steps = np.asarray(bias_profiles_context()["profiles"]["step"])
+    out.append(
+        f"The paper's mechanism (\"teachers with smaller step penalties accumulate higher "
+        f'cumulative scores") names the teacher with the smallest step penalty, '
+        f"T{int(np.argmax(steps))} (r_step = {steps.max():g}), not T4 (r_step = {steps[4]:g})."
+    )
+    return out
+
+
+def write(paper: Path, ablation: Path, out: Path, figures: Path, seeds: int, episodes: int) -> None:
+    """Builds the document; see the module docstring."""
+    setup, claims = load_claims()
+    context = bias_profiles_context()
+    runs = pd.read_csv(paper / "runs.csv")
+    table = measure_claims(runs, claims, context)
+    abl_runs = pd.read_csv(ablation / "runs.csv")
+    abl = ab.measure_ablation(ablation, abl_runs, context)
+    if abl is None:
+        raise SystemExit(f"{ablation} holds one reading only; run +exp=ablation")
+    images = copy_figures(paper, figures)
+    shares_figure(abl.selection, figures / "ablation_shares.png")
+    _, lead = mechanism(figures / "mechanism_scores.png", READINGS, seeds=seeds, episodes=episodes)
+    lead_rows = [
+        f"| `{name}` | " + " | ".join(f"{100 * x:.0f}" for x in shares) + " |"
+        for name, shares in lead.items()
+    ]
+    doc = [
+        "# Reproduction of Mesto & Cruz (ACRA 2025) under SPEC.md",
+        "Generated by `experiments/write_reproduction.py` from the outputs of "
+        f"`python -m mtjax.sweep +exp=paper` ({_wall(paper)}) and `+exp=ablation` "
+        f"({_wall(ablation)}); every measured number below comes from those outputs, the "
+        "paper's from `mtjax/data/claims.yaml`. Regenerate with the commands in the script's "
+        "docstring.",
+        "## Findings",
+        "\n".join(f"- {s}" for s in findings(table, claims, setup, abl, lead)),
+        claims_markdown(claims, table, 2000),
+        "## Figures of the paper run",
+        "\n\n".join(images),
+        consistency_markdown(setup, claims, runs),
+        ab.markdown(abl),
+        "![Teacher shares per reading](figures/ablation_shares.png)\n*Bias study, teacher "
+        "shares under each reading (ablation output).*",
+        "## Mechanism: how selection locks in",
+        f"Bias runs at ρ = ω = 1, {seeds} runs of {episodes} episodes per reading (run here "
+        "with `mtjax.run_grid`, same teachers as the study's seed 0). Top: each teacher's "
+        "score C_i (the sum of credited rewards) at every episode's end in run 0; for `mean`, "
+        "`ucb`, `risk` and `softmax` the rule ranks by a function of the credited rewards, "
+        "not C_i itself. Bottom: each teacher's share of the advised steps per episode, "
+        "pooled over the runs.",
+        "![Scores per reading](figures/mechanism_scores.png)",
+        "Share of runs (%) whose most-advising teacher is T0 … T4, per reading:",
+        "| reading | T0 | T1 | T2 | T3 | T4 |\n|---|---|---|---|---|---|\n" + "\n".join(lead_rows),
+    ]
+    out.write_text("\n\n".join(doc) + "\n")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("paper", type=Path, help="output dir of +exp=paper")
+    parser.add_argument("ablation", type=Path, help="output dir of +exp=ablation")
+    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "REPRODUCTION.md")
+    parser.add_argument("--figures", type=Path, default=ROOT / "docs" / "figures")
+    parser.add_argument("--seeds", type=int, default=16, help="runs per reading, mechanism")
+    parser.add_argument("--episodes", type=int, default=50, help="episodes, mechanism")
+    args = parser.parse_args()
+    write(args.paper, args.ablation, args.out, args.figures, args.seeds, args.episodes)
+    print(args.out)
+
+
+if __name__ == "__main__":
+    main()
