@@ -105,18 +105,58 @@ def findings(table: pd.DataFrame, claims, setup, abl: ab.Ablation, lead: dict) -
         f"T4 gets {t4.loc[ab.DEFAULT, 'value']:.1f}% (paper: 93.16%)."
     )
     for r in abl.selection:
-        if r["reading"] != ab.DEFAULT:
+        if r["reading"] != ab.DEFAULT and not r["reading"].startswith("selection="):
             v = t4.loc[r["reading"]]
             out.append(
-                f"`{r['reading']}`: led by {top_teacher(r)}; T4 {v.value:.1f}% "
+                f"`{r['reading']}`: bias study led by {top_teacher(r)}; T4 {v.value:.1f}% "
                 f"[{v.low:.1f}, {v.high:.1f}], {v.verdict}."
             )
+    out += risk_findings(abl)
+    changed = abl.changed
+    for reading, group in changed.groupby("reading", sort=False):
+        out.append(
+            f"`{reading}` changes {len(group)} claim(s): "
+            + ", ".join(f"`{i}`" for i in group["id"])
+            + "."
+        )
+    unchanged = {p.reading for p in abl.parts} - set(changed["reading"]) - {ab.DEFAULT}
+    if unchanged:
+        out.append(
+            "Readings that change no claim: " + ", ".join(f"`{r}`" for r in sorted(unchanged)) + "."
+        )
     steps = np.asarray(bias_profiles_context()["profiles"]["step"])
     out.append(
         f"The paper's mechanism (\"teachers with smaller step penalties accumulate higher "
         f'cumulative scores") names the teacher with the smallest step penalty, '
         f"T{int(np.argmax(steps))} (r_step = {steps.max():g}), not T4 (r_step = {steps[4]:g})."
     )
+    return out
+
+
+def risk_findings(abl: ab.Ablation) -> list[str]:
+    """What the other selectors say about the paper's risk-aversion explanation."""
+    rows = {r["reading"]: r for r in abl.selection}
+    t4 = lambda r: 100 * rows[r]["shares"][4]  # noqa: E731
+    led4 = lambda r: int(np.argmax(rows[r]["shares"])) == 4  # noqa: E731
+    out = []
+    risky = [r for r in rows if r.startswith("selection=risk")]
+    if risky and ab.DEFAULT in rows:
+        r = risky[0]
+        if led4(r) and not led4(ab.DEFAULT):
+            out.append(
+                f"Only a selector with risk aversion built in (`{r}`: mean − λ·std of the "
+                f"credited rewards) makes T4 the main teacher ({t4(r):.1f}%), against "
+                f"{t4(ab.DEFAULT):.1f}% under the paper's cumulative rule: the conservative bias "
+                "does not emerge from cumulative reward tracking here."
+            )
+        else:
+            out.append(f"`{r}` gives T4 {t4(r):.1f}% (cumulative: {t4(ab.DEFAULT):.1f}%).")
+    for r in ("selection=mean", "selection=softmax", "selection=ucb"):
+        if r in rows:
+            out.append(
+                f"`{r}` (risk-neutral) makes {top_teacher(rows[r])} the main teacher; "
+                f"T4 gets {t4(r):.1f}%."
+            )
     return out
 
 
@@ -132,7 +172,10 @@ def write(paper: Path, ablation: Path, out: Path, figures: Path, seeds: int, epi
         raise SystemExit(f"{ablation} holds one reading only; run +exp=ablation")
     images = copy_figures(paper, figures)
     shares_figure(abl.selection, figures / "ablation_shares.png")
-    _, lead = mechanism(figures / "mechanism_scores.png", READINGS, seeds=seeds, episodes=episodes)
+    lead = {}
+    if seeds > 0:
+        png = figures / "mechanism_scores.png"
+        _, lead = mechanism(png, READINGS, seeds=seeds, episodes=episodes)
     lead_rows = [
         f"| `{name}` | " + " | ".join(f"{100 * x:.0f}" for x in shares) + " |"
         for name, shares in lead.items()
@@ -153,6 +196,15 @@ def write(paper: Path, ablation: Path, out: Path, figures: Path, seeds: int, epi
         ab.markdown(abl),
         "![Teacher shares per reading](figures/ablation_shares.png)\n*Bias study, teacher "
         "shares under each reading (ablation output).*",
+    ]
+    if lead:
+        doc += mechanism_section(seeds, episodes, lead_rows)
+    out.write_text("\n\n".join(doc) + "\n")
+
+
+def mechanism_section(seeds: int, episodes: int, lead_rows: list[str]) -> list[str]:
+    """The mechanism figure and its table of leading teachers."""
+    return [
         "## Mechanism: how selection locks in",
         f"Bias runs at ρ = ω = 1, {seeds} runs of {episodes} episodes per reading (run here "
         "with `mtjax.run_grid`, same teachers as the study's seed 0). Top: each teacher's "
@@ -164,7 +216,6 @@ def write(paper: Path, ablation: Path, out: Path, figures: Path, seeds: int, epi
         "Share of runs (%) whose most-advising teacher is T0 … T4, per reading:",
         "| reading | T0 | T1 | T2 | T3 | T4 |\n|---|---|---|---|---|---|\n" + "\n".join(lead_rows),
     ]
-    out.write_text("\n\n".join(doc) + "\n")
 
 
 def main() -> None:
@@ -173,7 +224,9 @@ def main() -> None:
     parser.add_argument("ablation", type=Path, help="output dir of +exp=ablation")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "REPRODUCTION.md")
     parser.add_argument("--figures", type=Path, default=ROOT / "docs" / "figures")
-    parser.add_argument("--seeds", type=int, default=16, help="runs per reading, mechanism")
+    parser.add_argument(
+        "--seeds", type=int, default=16, help="runs per reading, mechanism (0: skip)"
+    )
     parser.add_argument("--episodes", type=int, default=50, help="episodes, mechanism")
     args = parser.parse_args()
     write(args.paper, args.ablation, args.out, args.figures, args.seeds, args.episodes)
