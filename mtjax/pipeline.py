@@ -17,13 +17,11 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import jax
-import numpy as np
 import pandas as pd
 
 from mtjax import io, report
 from mtjax.config import ExperimentSpec
 from mtjax.execute import experiment_keys, train_shared
-from mtjax.results import GridResult
 from mtjax.stats import BASELINE, study_stats
 from mtjax.study import run_grid
 from mtjax.tables import ADVISED_PREFIX, run_table, summary_table, teacher_columns
@@ -117,21 +115,7 @@ def run_experiment(spec: ExperimentSpec, outdir: Path) -> tuple[pd.DataFrame, di
     times["compile_run_s"] = time.perf_counter() - start
     times["compile_s"] = sum(compiling)
     check_finite(result.finite, result.configs, spec.name)
-    return episodes_frame(result, spec.constants), times
-
-
-def episodes_frame(result: GridResult, constants: dict) -> pd.DataFrame:
-    """``result.to_dataframe(**constants)``, also for a grid without teachers.
-
-    ``GridResult.to_dataframe`` cannot reshape a zero-teacher ``advised`` array, so such a grid
-    gets one all-zero teacher column, dropped again afterwards.
-    """
-    advised = result.metrics["advised"]
-    if advised.shape[-1] > 0:
-        return result.to_dataframe(**constants)
-    padded = {**result.metrics, "advised": np.zeros((*advised.shape[:-1], 1), advised.dtype)}
-    frame = dataclasses.replace(result, metrics=padded).to_dataframe(**constants)
-    return frame.drop(columns=f"{ADVISED_PREFIX}0")
+    return result.to_dataframe(**spec.constants), times
 
 
 def concat_episodes(frames: list[pd.DataFrame]) -> pd.DataFrame:

@@ -57,7 +57,8 @@ class GridResult:
         frame["episode"] = np.tile(np.arange(n_episodes), n_configs * n_seeds)
         for name in ("return", "success", "length"):
             frame[name] = self.metrics[name].reshape(-1)
-        advised = self.metrics["advised"].reshape(-1, self.metrics["advised"].shape[-1])
+        advised = self.metrics["advised"]
+        advised = advised.reshape(advised.shape[0] * per_config, advised.shape[-1])
         frame["advised"] = advised.sum(axis=1)
         for i in range(advised.shape[1]):
             frame[f"advised_T{i}"] = advised[:, i]
