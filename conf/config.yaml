@@ -11,6 +11,7 @@ defaults:
   - _self_
 
 experiment: custom  # the `experiment` column; each exp/*.yaml sets its own name
+debug: false        # true: show the traceback of a user error
 parts: []           # composite experiments list their sub-experiments here (see exp/paper.yaml)
 
 report:

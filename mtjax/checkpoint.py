@@ -14,9 +14,7 @@ at metrics that are not on disk.
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
-import tempfile
 from pathlib import Path
 
 import jax
@@ -24,6 +22,7 @@ import numpy as np
 
 from mtjax.errors import ConfigError
 from mtjax.execute import Progress
+from mtjax.io import atomic_path
 from mtjax.rollout import EpisodeMetrics, RunState
 from mtjax.selection import Scores
 
@@ -45,15 +44,9 @@ def fingerprint(*parts) -> str:
 
 
 def atomic_save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Writes ``arrays`` to ``path`` through a temporary file in the same directory."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Writes ``arrays`` to ``path`` completely or not at all."""
+    with atomic_path(path) as tmp:
+        np.savez(tmp, **arrays)
 
 
 def _arrays(tree) -> dict[str, np.ndarray]:

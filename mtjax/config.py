@@ -103,7 +103,8 @@ class RunsConf:
     seed: int = 0
     chunk: int | None = 100
     block: int | None = None
-    checkpoint: bool = False
+    checkpoint: bool = True
+    fresh: bool = False
 
 
 @dataclass
@@ -115,6 +116,7 @@ class ReportConf:
 @dataclass
 class Config:
     experiment: str = "custom"
+    debug: bool = False
     parts: list[Any] = field(default_factory=list)
     env: EnvConf = field(default_factory=EnvConf)
     agent: AgentConf = field(default_factory=AgentConf)
@@ -307,8 +309,9 @@ def _experiment(cfg: DictConfig, overrides: tuple[str, ...]) -> ExperimentSpec:
         constants |= {"rho": 0.0, "omega": float("nan"), "sigma": float("nan")}
     else:
         axes = {name: [float(v) for v in adv[name]] for name in ("rho", "omega", "sigma")}
-        check_teachers(teachers, env.height, env.width)
     check_run_params(base)
+    if teachers is not None:
+        check_teachers(teachers, env.height, env.width)
     check_axes(axes)
     counts = {"runs.seeds": runs.seeds, "teachers.episodes": t.episodes}
     check_counts(**counts, **{"runs.chunk": runs.chunk, "runs.block": runs.block})

@@ -9,7 +9,6 @@ numbers (``advice.rho=[0.2,0.6]``) stay inside one vmapped program.
 
 from __future__ import annotations
 
-import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,12 +17,11 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from mtjax import rundir
 from mtjax.config import build_experiments, register_schema
 from mtjax.pipeline import Study, run_study
 from mtjax.tables import config_labels
 from mtjax.validate import ConfigError, NumericalError
-
-log = logging.getLogger(__name__)
 
 
 def run(cfg: DictConfig, outdir: str | Path, overrides: Sequence[str] = ()) -> Study:
@@ -40,7 +38,8 @@ def run(cfg: DictConfig, outdir: str | Path, overrides: Sequence[str] = ()) -> S
     """
     specs = build_experiments(cfg, tuple(overrides))
     header = "\n".join(f"# {s.name}: {' '.join(s.overrides)}" for s in specs if s.overrides)
-    return run_study(
+    rundir.claim(outdir, cfg, fresh=cfg.runs.fresh)
+    study = run_study(
         specs,
         outdir,
         name=cfg.experiment,
@@ -48,6 +47,8 @@ def run(cfg: DictConfig, outdir: str | Path, overrides: Sequence[str] = ()) -> S
         figures=cfg.report.figures,
         audit=cfg.report.audit,
     )
+    rundir.release(outdir)
+    return study
 
 
 def summary_text(study: Study) -> str:
@@ -82,7 +83,9 @@ def main(cfg: DictConfig) -> None:
     try:
         study = run(cfg, hc.runtime.output_dir, list(hc.overrides.task))
     except (ConfigError, NumericalError) as err:
-        log.error("%s", err)  # one clear line, no traceback
+        if cfg.debug:
+            raise
+        print(f"mtjax: error: {err}", file=sys.stderr)  # no traceback (debug=true shows it)
         sys.exit(2)
     print(summary_text(study))
 
