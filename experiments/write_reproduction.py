@@ -43,6 +43,8 @@ PAPER_FIGURES = {
 
 
 def _wall(outdir: Path) -> str:
+    if not (outdir / "meta.json").exists():
+        return "wall time not recorded"
     meta = json.loads((outdir / "meta.json").read_text())
     env = meta["environment"]
     return f"{meta['wall_s']['total']:.0f} s on {env['backend']} ({', '.join(env['devices'])})"
@@ -84,7 +86,7 @@ def top_teacher(row: dict) -> str:
     return f"T{i} ({100 * row['shares'][i]:.1f}%)"
 
 
-def findings(table: pd.DataFrame, claims, setup, abl: ab.Ablation, lead: dict) -> list[str]:
+def findings(table: pd.DataFrame, claims, setup, abl: ab.Ablation, runs: pd.DataFrame) -> list[str]:
     """The headline findings, each sentence built from measured numbers."""
     counts = table["verdict"].value_counts()
     out = [
@@ -111,18 +113,22 @@ def findings(table: pd.DataFrame, claims, setup, abl: ab.Ablation, lead: dict) -
                 f"`{r['reading']}`: bias study led by {top_teacher(r)}; T4 {v.value:.1f}% "
                 f"[{v.low:.1f}, {v.high:.1f}], {v.verdict}."
             )
-    out += risk_findings(abl)
+    out += risk_findings(abl, runs)
     changed = abl.changed
     for reading, group in changed.groupby("reading", sort=False):
-        out.append(
-            f"`{reading}` changes {len(group)} claim(s): "
-            + ", ".join(f"`{i}`" for i in group["id"])
-            + "."
+        flips = group[group["flipped"]]
+        verdicts = ", ".join(
+            f"`{r.id}` ({r.default_verdict} → {r.verdict})" for r in flips.itertuples()
         )
+        shifts = len(group) - len(flips)
+        head = f"changes the verdict of {verdicts}" if verdicts else "changes no verdict"
+        out.append(f"`{reading}` {head}; it shifts {shifts} other measured values (CIs disjoint).")
     unchanged = {p.reading for p in abl.parts} - set(changed["reading"]) - {ab.DEFAULT}
     if unchanged:
         out.append(
-            "Readings that change no claim: " + ", ".join(f"`{r}`" for r in sorted(unchanged)) + "."
+            "Readings that change neither a verdict nor a measured value: "
+            + ", ".join(f"`{r}`" for r in sorted(unchanged))
+            + "."
         )
     steps = np.asarray(bias_profiles_context()["profiles"]["step"])
     out.append(
@@ -133,7 +139,16 @@ def findings(table: pd.DataFrame, claims, setup, abl: ab.Ablation, lead: dict) -
     return out
 
 
-def risk_findings(abl: ab.Ablation) -> list[str]:
+def config_t4_range(runs: pd.DataFrame, abl: ab.Ablation, reading: str) -> tuple[float, float]:
+    """Smallest and largest T4 share (%) over the configurations with ρ, ω ≥ 0.6."""
+    names = [p.name for p in abl.parts if p.reading == reading and p.exp == "bias"]
+    part = runs[runs["experiment"].isin(names) & (runs["rho"] >= 0.6) & (runs["omega"] >= 0.6)]
+    counts = part.groupby(["rho", "omega"])[[f"advised_T{i}" for i in range(5)]].sum()
+    share = 100 * counts["advised_T4"] / counts.sum(axis=1)
+    return float(share.min()), float(share.max())
+
+
+def risk_findings(abl: ab.Ablation, runs: pd.DataFrame) -> list[str]:
     """What the other selectors say about the paper's risk-aversion explanation."""
     rows = {r["reading"]: r for r in abl.selection}
     t4 = lambda r: 100 * rows[r]["shares"][4]  # noqa: E731
@@ -143,11 +158,16 @@ def risk_findings(abl: ab.Ablation) -> list[str]:
     if risky and ab.DEFAULT in rows:
         r = risky[0]
         if led4(r) and not led4(ab.DEFAULT):
+            led = abl.table.query("reading == @r and id == 'configs_led_by_t4'")["value"]
+            lo, hi = config_t4_range(runs, abl, r)
             out.append(
                 f"Only a selector with risk aversion built in (`{r}`: mean − λ·std of the "
-                f"credited rewards) makes T4 the main teacher ({t4(r):.1f}%), against "
-                f"{t4(ab.DEFAULT):.1f}% under the paper's cumulative rule: the conservative bias "
-                "does not emerge from cumulative reward tracking here."
+                f"credited rewards) makes T4 the main teacher ({t4(r):.1f}% pooled, leading in "
+                f"{int(led.iloc[0])} of 25 configurations, {lo:.1f}–{hi:.1f}% in each "
+                f"configuration with ρ, ω ≥ 0.6), against {t4(ab.DEFAULT):.1f}% under the "
+                "paper's cumulative rule: under the spec the conservative bias does not "
+                "emerge from cumulative reward tracking; it appears when the selector is "
+                "risk-averse by construction."
             )
         else:
             out.append(f"`{r}` gives T4 {t4(r):.1f}% (cumulative: {t4(ab.DEFAULT):.1f}%).")
@@ -188,7 +208,7 @@ def write(paper: Path, ablation: Path, out: Path, figures: Path, seeds: int, epi
         "paper's from `mtjax/data/claims.yaml`. Regenerate with the commands in the script's "
         "docstring.",
         "## Findings",
-        "\n".join(f"- {s}" for s in findings(table, claims, setup, abl, lead)),
+        "\n".join(f"- {s}" for s in findings(table, claims, setup, abl, abl_runs)),
         claims_markdown(claims, table, 2000),
         "## Figures of the paper run",
         "\n\n".join(images),

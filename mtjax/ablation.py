@@ -103,7 +103,8 @@ def changes(table: pd.DataFrame) -> pd.DataFrame:
 
     Returns:
         One row per (reading, claim) that changed: ``reading``, ``id``, ``default``,
-        ``default_verdict``, ``value``, ``low``, ``high``, ``verdict``, ``how``.
+        ``default_verdict``, ``value``, ``low``, ``high``, ``verdict``, ``how`` and
+        ``flipped`` (the verdict changed).
     """
     base = table[table["reading"] == DEFAULT].set_index("id")
     rows = []
@@ -130,6 +131,7 @@ def changes(table: pd.DataFrame) -> pd.DataFrame:
                     "high": r.high,
                     "verdict": r.verdict,
                     "how": how,
+                    "flipped": flipped,
                 }
             )
     return pd.DataFrame(rows)
@@ -184,18 +186,31 @@ def selection_markdown(rows: Sequence[Mapping], verdicts: Mapping[str, str]) -> 
     return "\n".join(lines)
 
 
-def changes_markdown(changed: pd.DataFrame) -> str:
-    """Markdown list of the claims each reading changes."""
-    if changed.empty:
-        return "No reading changes any claim's verdict or moves its CI clear of the default's."
-    lines = ["| reading | claim | default | this reading [95% CI] | verdict | how |"]
-    lines.append("|---|---|---|---|---|---|")
-    for r in changed.itertuples():
+def _changes_table(rows: pd.DataFrame, how: bool) -> str:
+    head = "| reading | claim | default | this reading [95% CI] | verdict |"
+    lines = [head + (" how |" if how else ""), "|---|---|---|---|---|" + ("---|" if how else "")]
+    for r in rows.itertuples():
         lines.append(
             f"| `{r.reading}` | `{r.id}` | {_f(r.default, 4)} ({r.default_verdict}) | "
-            f"{_f(r.value, 4)} [{_f(r.low)}, {_f(r.high)}] | {r.verdict} | {r.how} |"
+            f"{_f(r.value, 4)} [{_f(r.low)}, {_f(r.high)}] | {r.verdict} |"
+            + (f" {r.how} |" if how else "")
         )
     return "\n".join(lines)
+
+
+def changes_markdown(changed: pd.DataFrame) -> str:
+    """Markdown: verdicts each reading changes, then measured values it shifts."""
+    if changed.empty:
+        return "No reading changes any claim's verdict or moves its CI clear of the default's."
+    flipped, shifted = changed[changed["flipped"]], changed[~changed["flipped"]]
+    out = ["**Verdicts that change.**"]
+    out.append(_changes_table(flipped, True) if len(flipped) else "None.")
+    out.append(
+        "**Values that shift without a change of verdict** (CIs disjoint; readings share "
+        "their random numbers with the defaults, so small shifts are resolved):"
+    )
+    out.append(_changes_table(shifted, False) if len(shifted) else "None.")
+    return "\n\n".join(out)
 
 
 @dataclasses.dataclass(frozen=True)
