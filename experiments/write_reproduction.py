@@ -232,6 +232,14 @@ def mechanism_section(seeds: int, episodes: int, lead_rows: list[str]) -> list[s
         "`ucb`, `risk` and `softmax` the rule ranks by a function of the credited rewards, "
         "not C_i itself. Bottom: each teacher's share of the advised steps per episode, "
         "pooled over the runs.",
+        "How cumulative credit decides (SPEC.md's rule): all scores start at 0, so the first "
+        "advised step of a teacher makes its score negative by its step penalty and the "
+        "selection moves on to the best remaining score. While every score is negative the "
+        "teacher with the smallest step penalty holds the best score most of the time, so it "
+        "is the one most often advising when the student first reaches the goal; the goal "
+        "reward credited then puts it ahead for good (a score in the top row that jumps and "
+        "keeps rising). Which teacher that is, and how often, is read off the figure and "
+        "the table below.",
         "![Scores per reading](figures/mechanism_scores.png)",
         "Share of runs (%) whose most-advising teacher is T0 … T4, per reading:",
         "| reading | T0 | T1 | T2 | T3 | T4 |\n|---|---|---|---|---|---|\n" + "\n".join(lead_rows),
