@@ -180,7 +180,15 @@ def risk_findings(abl: ab.Ablation, runs: pd.DataFrame) -> list[str]:
     return out
 
 
-def write(paper: Path, ablation: Path, out: Path, figures: Path, seeds: int, episodes: int) -> None:
+def write(
+    paper: Path,
+    ablation: Path,
+    out: Path,
+    figures: Path,
+    seeds: int,
+    episodes: int,
+    commit: str = "",
+) -> None:
     """Builds the document; see the module docstring."""
     setup, claims = load_claims()
     context = bias_profiles_context()
@@ -206,7 +214,7 @@ def write(paper: Path, ablation: Path, out: Path, figures: Path, seeds: int, epi
         f"`python -m mtjax.sweep +exp=paper` ({_wall(paper)}) and `+exp=ablation` "
         f"({_wall(ablation)}); every measured number below comes from those outputs, the "
         "paper's from `mtjax/data/claims.yaml`. Regenerate with the commands in the script's "
-        "docstring.",
+        "docstring." + (f" The outputs were produced by commit `{commit}`." if commit else ""),
         "## Findings",
         "\n".join(f"- {s}" for s in findings(table, claims, setup, abl, abl_runs)),
         claims_markdown(claims, table, 2000),
@@ -256,8 +264,9 @@ def main() -> None:
         "--seeds", type=int, default=16, help="runs per reading, mechanism (0: skip)"
     )
     parser.add_argument("--episodes", type=int, default=50, help="episodes, mechanism")
+    parser.add_argument("--commit", default="", help="commit that produced the outputs")
     args = parser.parse_args()
-    write(args.paper, args.ablation, args.out, args.figures, args.seeds, args.episodes)
+    write(args.paper, args.ablation, args.out, args.figures, args.seeds, args.episodes, args.commit)
     print(args.out)
 
 
