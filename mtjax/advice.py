@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from mtjax.qlearning import greedy
+from mtjax.qlearning import greedy, row_max
 from mtjax.types import Array, pytree_dataclass, static_field
 
 
@@ -48,4 +48,39 @@ def advise(q_s: Array, u_right: Array, u_tie: Array, omega: Array, random_ties: 
     """
     best = greedy(q_s, u_tie, random_ties)
     worst = greedy(-q_s, u_tie, random_ties)
+    return jnp.where(u_right < omega, best, worst)
+
+
+def extremes(q_s: Array) -> Array:
+    """() int32 packing of the tied ``argmax`` and ``argmin`` actions of one teacher row.
+
+    Everything :func:`advise` needs from the row, precomputed once per (teacher, state) so that a
+    student's step reads one integer instead of a row of values: bits 0–2 hold the number of
+    tied maxima, bits 3–10 those actions in ascending order, two bits each; bits 11–21 the same
+    for the minima. Rows of at most four actions.
+    """
+    return _ties(q_s == row_max(q_s)) | (_ties(q_s == -row_max(-q_s)) << 11)
+
+
+def _ties(flags: Array) -> Array:
+    count, packed = jnp.int32(0), jnp.int32(0)
+    for i in range(flags.shape[-1]):
+        hit = flags[..., i]
+        packed = packed | jnp.where(hit, jnp.int32(i) << (3 + 2 * count), 0)
+        count = count + hit.astype(jnp.int32)
+    return packed | count
+
+
+def _pick_tie(ties: Array, u_tie: Array, random_ties: bool) -> Array:
+    """The tied action ``greedy`` would take: the ``floor(u · count)``-th, or the first."""
+    k = jnp.floor(u_tie * (ties & 7)).astype(jnp.int32) if random_ties else jnp.int32(0)
+    return (ties >> (3 + 2 * k)) & 3
+
+
+def advise_extremes(
+    packed: Array, u_right: Array, u_tie: Array, omega: Array, random_ties: bool
+) -> Array:
+    """:func:`advise` from the row's :func:`extremes`: the same action for the same uniforms."""
+    best = _pick_tie(packed & 0x7FF, u_tie, random_ties)
+    worst = _pick_tie(packed >> 11, u_tie, random_ties)
     return jnp.where(u_right < omega, best, worst)

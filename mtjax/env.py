@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import jax.numpy as jnp
+from jax import lax
 
 from mtjax.types import Array, pytree_dataclass, static_field
 
@@ -85,10 +86,15 @@ def reset(u: Array, params: EnvParams) -> EnvState:
 
 
 def move(pos: Array, action: Array, params: EnvParams) -> Array:
-    """The cell reached from ``pos`` by ``action``; walls keep the agent in place."""
-    d = jnp.asarray(MOVES, jnp.int32)[action]
-    row = jnp.clip(pos // params.width + d[0], 0, params.height - 1)
-    col = jnp.clip(pos % params.width + d[1], 0, params.width - 1)
+    """The cell reached from ``pos`` by ``action``; walls keep the agent in place.
+
+    Elementwise selects rather than a lookup in :data:`MOVES`, and truncating division of the
+    non-negative ``pos``: both keep a vmapped step free of gathers and sign fix-ups.
+    """
+    d_row = jnp.where(action == 0, -1, jnp.where(action == 1, 1, 0))
+    d_col = jnp.where(action == 2, -1, jnp.where(action == 3, 1, 0))
+    row = jnp.clip(lax.div(pos, params.width) + d_row, 0, params.height - 1)
+    col = jnp.clip(lax.rem(pos, params.width) + d_col, 0, params.width - 1)
     return row * params.width + col
 
 

@@ -17,7 +17,19 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from mtjax.rollout import EpisodeMetrics, RunParams, RunState, init_state, run_episodes
+from mtjax.rollout import (
+    EpisodeMetrics,
+    RunParams,
+    RunState,
+    goal_noise_needed,
+    init_state,
+    play_init,
+    play_result,
+    play_step,
+    playing,
+    stretch_table,
+    teacher_lookup,
+)
 from mtjax.teachers import TeacherProfiles, Teachers, train_teachers
 from mtjax.types import PRNGKey
 
@@ -63,16 +75,138 @@ def _train_per_run(keys, profiles: TeacherProfiles, params: RunParams, episodes:
     return jax.vmap(one)(keys, params)
 
 
-@functools.partial(jax.jit, static_argnames=("n", "per_run"))
-def _advance(keys, state, first, params, teachers, n: int, per_run: bool):
+GROUP = 50  # runs that step together until the slowest of them finishes its stretch
+STRETCH = 100  # at most this many episodes per step loop (see play_stretches)
+
+
+def play_lanes(state, tables, *, params, teachers, lookup, goal_noise: bool, per_run: bool):
+    """Plays a batch of runs (leading lane axis) to the end of their tables, in one loop.
+
+    The loop runs while any lane still plays; finished lanes idle (``advance`` leaves them
+    unchanged). Its predicate is one flag for the batch, so, unlike ``vmap`` of the one-run
+    loop, no lane's carry is re-selected every step.
+    """
     t_axis = 0 if per_run else None
-    step = functools.partial(run_episodes, n=n)
-    return jax.vmap(step, in_axes=(0, 0, None, 0, t_axis))(keys, state, first, params, teachers)
+    step = jax.vmap(
+        functools.partial(play_step, goal_noise=goal_noise), in_axes=(0, 0, 0, t_axis, t_axis)
+    )
+    init = functools.partial(play_init, goal_noise=goal_noise)
+    carry = jax.vmap(init, in_axes=(0, 0, 0, t_axis))(state, tables, params, teachers)
+    carry = jax.lax.while_loop(
+        lambda c: jnp.any(jax.vmap(playing)(c)),
+        lambda c: step(c, tables, params, teachers, lookup),
+        carry,
+    )
+    return jax.vmap(play_result)(carry)
+
+
+def play_stretches(state, tables, params, teachers, lookup, *, stretch: int, **kw):
+    """:func:`play_lanes` over consecutive stretches of at most ``stretch`` episodes.
+
+    Keeps the tables and metric buffers that a step reads and writes small: past some size XLA
+    on CPU splits a step's gathers and scatters across threads, which costs more than it saves
+    for one row per lane (measured: 7 µs instead of 0.8 µs per step for 50 lanes, 300 episodes).
+    """
+    n = tables.shape[1]
+    size = _stretch_size(n, stretch)
+    k, rest = divmod(n, size)
+    play = functools.partial(play_lanes, params=params, teachers=teachers, lookup=lookup, **kw)
+    parts = []
+    if k:
+        split = tables[:, : k * size].reshape(tables.shape[0], k, size, tables.shape[2])
+        state, metrics = jax.lax.scan(lambda s, tb: play(s, tb), state, split.swapaxes(0, 1))
+        parts.append(jax.tree.map(_merge_stretches, metrics))
+    if rest:
+        state, metrics = play(state, tables[:, k * size :])
+        parts.append(metrics)
+    return state, jax.tree.map(lambda *xs: jnp.concatenate(xs, axis=1), *parts)
+
+
+def _stretch_size(n: int, stretch: int) -> int:
+    """The largest divisor of ``n`` up to ``stretch`` (one loop to compile), unless tiny."""
+    best = max(d for d in range(1, min(n, stretch) + 1) if n % d == 0)
+    return best if 4 * best >= min(n, stretch) else min(n, stretch)
+
+
+def _merge_stretches(x):
+    """(k, lanes, size, ...) -> (lanes, k * size, ...)."""
+    x = jnp.moveaxis(x, 0, 1)
+    return x.reshape(x.shape[0], x.shape[1] * x.shape[2], *x.shape[3:])
+
+
+def _in_groups(fn, n_groups: int, per_run: bool):
+    """Runs ``fn`` over consecutive groups of lanes one after another (``lax.map``)."""
+
+    def split(tree):
+        return jax.tree.map(
+            lambda x: x.reshape(n_groups, x.shape[0] // n_groups, *x.shape[1:]), tree
+        )
+
+    def grouped(state, tables, params, teachers, lookup):
+        lanes = (state, tables, params) + ((teachers, lookup) if per_run else ())
+        shared = () if per_run else (teachers, lookup)
+
+        def one(args):
+            s, tb, p, *rest = args
+            t, lk = rest if per_run else shared
+            return fn(s, tb, p, t, lk)
+
+        out = jax.lax.map(one, split(lanes))
+        return jax.tree.map(lambda x: x.reshape(x.shape[0] * x.shape[1], *x.shape[2:]), out)
+
+    return grouped
+
+
+@functools.partial(
+    jax.jit, static_argnames=("n", "per_run", "goal_noise", "group", "mesh", "stretch")
+)
+def _advance(
+    keys,
+    state,
+    first,
+    params,
+    teachers,
+    n: int,
+    per_run: bool,
+    goal_noise: bool = True,
+    group: int = 0,
+    mesh: Mesh | None = None,
+    stretch: int = STRETCH,
+):
+    """``n`` episodes of every lane from episode ``first``: groups of ``group`` lanes in turn on
+    each device of ``mesh`` (or the default device)."""
+    tables = jax.vmap(stretch_table, in_axes=(0, None, 0, None))(keys, first, params, n)
+    lookup = jax.vmap(teacher_lookup)(teachers) if per_run else teacher_lookup(teachers)
+    n_devices = 1 if mesh is None else mesh.size
+    n_groups = keys.shape[0] // n_devices // (group or keys.shape[0] // n_devices)
+    play = functools.partial(
+        play_stretches, stretch=stretch, goal_noise=goal_noise, per_run=per_run
+    )
+    local = _in_groups(play, n_groups, per_run)
+    if mesh is not None:
+        runs, shared = PartitionSpec("runs"), PartitionSpec()
+        t_spec = runs if per_run else shared
+        local = jax.shard_map(
+            local,
+            mesh=mesh,
+            in_specs=(runs, runs, runs, t_spec, t_spec),
+            out_specs=runs,
+            check_vma=False,  # the step loop mixes per-device lanes with shared constants
+        )
+    return local(state, tables, params, teachers, lookup)
 
 
 @functools.partial(jax.jit, static_argnames=("n_teachers",))
 def _init(params: RunParams, n_teachers: int) -> RunState:
     return jax.vmap(lambda p: init_state(p, n_teachers))(params)
+
+
+def _layout(n_runs: int, n_devices: int, group: int) -> tuple[int, int]:
+    """``(padded runs, lanes per group)``: equal groups of at most ``group`` on every device."""
+    per_device = -(-n_runs // n_devices)
+    n_groups = -(-per_device // max(group, 1))
+    lanes = -(-per_device // n_groups)
+    return n_devices * n_groups * lanes, lanes
 
 
 def _take(tree, sl):
@@ -104,6 +238,7 @@ def run_block(
     block: int = 0,
     resume: Progress | None = None,
     on_chunk: Callable[[Progress], None] | None = None,
+    group: int = GROUP,
 ) -> tuple[RunState, EpisodeMetrics]:
     """Runs one block of runs to the end, chunk by chunk.
 
@@ -118,6 +253,8 @@ def run_block(
       resume: a :class:`Progress` of this block to continue from, its ``metrics`` holding every
         episode done so far.
       on_chunk: called after every chunk with the block's :class:`Progress`.
+      group: runs per device that step together (consecutive runs: configuration-major grids
+        keep a configuration's seeds, which finish at similar times, together).
 
     Returns:
       The final state and metrics (host arrays, leading (B, n_episodes) axes).
@@ -125,9 +262,11 @@ def run_block(
     n_runs, n_episodes = keys.shape[0], params.n_episodes
     chunk = min(chunk or n_episodes, n_episodes)
     n_teachers = 0 if teachers is None else teachers.q.shape[-3]
-    size = n_runs
-    if mesh is not None:
-        size = -(-n_runs // mesh.size) * mesh.size
+    n_devices = 1 if mesh is None else mesh.size
+    size, lanes = _layout(n_runs, n_devices, group)
+    goal_noise = goal_noise_needed(params, teachers) and bool(
+        np.any(np.asarray(params.advice.sigma))
+    )
     keys_p, params_p = _pad_runs(keys, size), _pad_runs(params, size)
     teachers_p = _pad_runs(teachers, size) if per_run_teachers else teachers
     if resume is None:
@@ -143,7 +282,16 @@ def run_block(
     while first < n_episodes:
         take = min(chunk, n_episodes - first)  # a shorter last chunk compiles once more
         state, metrics = _advance(
-            keys_p, state, jnp.int32(first), params_p, teachers_p, n=take, per_run=per_run_teachers
+            keys_p,
+            state,
+            jnp.int32(first),
+            params_p,
+            teachers_p,
+            n=take,
+            per_run=per_run_teachers,
+            goal_noise=goal_noise,
+            group=lanes,
+            mesh=mesh,
         )
         parts.append(_take(jax.device_get(metrics), slice(n_runs)))
         first += take

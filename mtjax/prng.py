@@ -26,16 +26,17 @@ _ONE_BITS = np.float32(1.0).view(np.uint32)
 _NORMAL_LO = np.nextafter(np.float32(-1.0), np.float32(0.0), dtype=np.float32)
 
 
-def supported(key: PRNGKey) -> bool:
-    """Whether ``key``'s stream can be computed here (threefry, partitionable counters)."""
-    return str(jax.random.key_impl(key)) == "threefry2x32" and bool(
-        jax.config.jax_threefry_partitionable
-    )
-
-
 def words(key: PRNGKey) -> Array:
-    """(2,) uint32 raw words of a typed threefry key."""
-    return jax.random.key_data(key)
+    """(2,) uint32 threefry words of a typed key.
+
+    A threefry key gives its own words, so the numbers drawn from them equal ``jax.random``'s.
+    A key of another implementation (e.g. ``rbg``) gives two words drawn from it: a different
+    stream, as deterministic as any. Under ``jax_threefry_partitionable=False`` the numbers are
+    still these, though ``jax.random`` then numbers its counters differently.
+    """
+    if str(jax.random.key_impl(key)) == "threefry2x32":
+        return jax.random.key_data(key)
+    return jax.random.bits(key, (2,), jnp.uint32)
 
 
 def _rotl(x: Array, d: int) -> Array:

@@ -1,8 +1,15 @@
-"""One run: a student (or a lone Q-learner) over its episodes, as nested ``lax.scan``s.
+"""One run: a student (or a lone Q-learner) over its episodes, stepped as one flat loop.
+
+A run is played as a loop over steps, not over episodes of ``max_steps`` masked steps: when an
+episode ends, the next step starts the next episode. So a run costs the steps it takes (under
+``vmap``, the steps its slowest companion takes), not ``n_episodes × max_steps``.
 
 ``run_episodes`` advances one run by a fixed number of episodes from any episode index, so a
 sweep can run in chunks and resume; the random numbers of episode ``e`` come from
-``fold_in(run_key, e)`` alone, so chunking never changes a result.
+``fold_in(run_key, e)`` alone, so chunking never changes a result. Step ``t`` of an episode uses
+row ``t`` of the episode's :func:`draw_noise` block, computed when the step is taken
+(:mod:`mtjax.prng`), so the numbers are those of the bulk draw without paying for the steps an
+episode never reaches.
 """
 
 from __future__ import annotations
@@ -14,8 +21,8 @@ import jax.numpy as jnp
 
 from mtjax import env as gw
 from mtjax import prng
-from mtjax.advice import AdviceParams, advise, perceived_goal
-from mtjax.qlearning import AgentParams, epsilon, epsilon_greedy, q_update
+from mtjax.advice import AdviceParams, advise_extremes, extremes, perceived_goal
+from mtjax.qlearning import AgentParams, epsilon, epsilon_greedy, pick, q_update_rows
 from mtjax.selection import Scores, SelectionParams, credit, init_scores, select
 from mtjax.types import Array, PRNGKey, pytree_dataclass, replace, static_field
 
@@ -25,6 +32,10 @@ if TYPE_CHECKING:
 # Columns of an episode's (max_steps, N_UNIFORMS) block of uniforms.
 EXPLORE, RANDOM_ACTION, OWN_TIE, CONSULT, RIGHT, TEACHER_TIE, SELECT_TIE = range(7)
 N_UNIFORMS = 7
+
+# Words of a row of an episode table (see ``episode_table``).
+K_UNIFORM, K_GOAL, START, GOAL, GOAL_CELL, EPS = 0, 2, 4, 5, 7, 8
+TABLE_WORDS = 9
 
 
 @pytree_dataclass
@@ -59,13 +70,20 @@ class EpisodeNoise(NamedTuple):
     goal_offset: Array  # (max_steps, 2) float32 standard normal perceived-goal offsets
 
 
-class _StepCarry(NamedTuple):
-    env: gw.EnvState
-    q: Array  # (n_states, n_actions) float32
-    scores: Scores
-    done: Array  # () bool
-    ret: Array  # () float32
-    advised: Array  # (n_teachers,) int32
+class Play(NamedTuple):
+    """A run in the middle of a stretch of episodes: the carry of the step loop."""
+
+    q: Array  # (n_states, n_actions) float32 the learner's table
+    scores: Scores  # (n_teachers,) running credit of each teacher
+    ep: Array  # () int32 row of the episode table being played; n when the stretch is done
+    pos: Array  # () int32 state index
+    t: Array  # () int32 steps taken in this episode
+    ret: Array  # () float32 return so far
+    advised: Array  # (n_teachers,) int32 advised steps so far
+    now: Array  # (TABLE_WORDS,) uint32 the episode table's row of this episode
+    u: tuple[Array, ...]  # N_UNIFORMS () float32 this step's uniforms (0 where never read)
+    z: tuple[Array, Array]  # () float32 this step's perceived-goal offset (row, col)
+    out: Array  # (n, 3 + 2 n_teachers) uint32 metrics of finished episodes (floats as bits)
 
 
 def init_state(params: RunParams, n_teachers: int) -> RunState:
@@ -81,81 +99,319 @@ def episode_goal(episode: Array, params: RunParams) -> Array:
 
 
 def draw_noise(key: PRNGKey, params: RunParams, goal_noise: bool) -> EpisodeNoise:
-    """Draws all of an episode's random numbers in three bulk calls."""
-    if not prng.supported(key):
-        return _draw_noise_generic(key, params, goal_noise)
-    raw = prng.words(key)
-    k_start, k_uniform, k_goal = (prng.split_one(raw, i) for i in range(3))
+    """All of an episode's random numbers as blocks: what the step loop draws step by step."""
+    k_start, k_uniform, k_goal = _episode_keys(key)
     steps = params.env.max_steps
     counters = jnp.arange(steps * N_UNIFORMS, dtype=jnp.uint32).reshape(steps, N_UNIFORMS)
-    uniforms = prng.uniform(k_uniform, counters)
-    if not goal_noise:
-        offset = jnp.zeros((steps, 2), jnp.float32)
-    elif params.advice.sigma_per_episode:
-        offset = jnp.broadcast_to(prng.normal(k_goal, jnp.arange(2, dtype=jnp.uint32)), (steps, 2))
-    else:
-        offset = prng.normal(k_goal, jnp.arange(steps * 2, dtype=jnp.uint32).reshape(steps, 2))
-    return EpisodeNoise(prng.uniform(k_start, jnp.uint32(0)), uniforms, offset)
+    offset = jnp.zeros((steps, 2), jnp.float32)
+    if goal_noise:
+        t = jnp.arange(steps, dtype=jnp.int32)[:, None]
+        offset = _goal_offset(k_goal, t, params.advice.sigma_per_episode)
+    start = prng.uniform(k_start, jnp.uint32(0))
+    return EpisodeNoise(start, prng.uniform(k_uniform, counters), offset)
 
 
-def _draw_noise_generic(key: PRNGKey, params: RunParams, goal_noise: bool) -> EpisodeNoise:
-    """:func:`draw_noise` through ``jax.random``, for keys :mod:`mtjax.prng` cannot compute."""
-    k_start, k_uniform, k_goal = jax.random.split(key, 3)
-    steps = params.env.max_steps
-    uniforms = jax.random.uniform(k_uniform, (steps, N_UNIFORMS))
-    if not goal_noise:
-        offset = jnp.zeros((steps, 2), jnp.float32)
-    elif params.advice.sigma_per_episode:
-        offset = jnp.broadcast_to(jax.random.normal(k_goal, (2,)), (steps, 2))
-    else:
-        offset = jax.random.normal(k_goal, (steps, 2))
-    return EpisodeNoise(jax.random.uniform(k_start), uniforms, offset)
+def _episode_keys(key: PRNGKey) -> tuple[Array, Array, Array]:
+    """Raw words of ``jax.random.split(key, 3)``: the start, uniform and goal-noise keys."""
+    raw = prng.words(key)
+    return tuple(prng.split_one(raw, i) for i in range(3))
 
 
-def _choose(params: RunParams, teachers: Teachers | None, c: _StepCarry, eps, env, u, z):
-    """The action of one step and the selected teacher (or -1) and whether it advised."""
-    agent = params.agent
-    q_s = c.q[c.env.pos]
+def _goal_offset(k_goal: Array, t: Array, per_episode: bool) -> Array:
+    """(..., 2) standard normal offsets of step ``t`` (row ``t`` of a ``(max_steps, 2)`` draw)."""
+    row = jnp.zeros_like(t) if per_episode else t
+    counters = (row * 2 + jnp.arange(2, dtype=jnp.int32)).astype(jnp.uint32)
+    return prng.normal(k_goal[..., None, :], counters)
+
+
+def episode_table(keys: PRNGKey, episodes: Array, params: RunParams) -> Array:
+    """What each episode of a stretch needs when it starts, drawn in bulk.
+
+    Args:
+      keys: (n,) the episodes' keys.
+      episodes: (n,) int32 their 0-based indices (set ε and the drift goal).
+      params: the run.
+
+    Returns:
+      (n, TABLE_WORDS) uint32 rows: the uniform and goal-noise keys (two words each), the start
+      cell, the goal (row, col) and its cell, and ε (float bits).
+    """
+
+    def row(key, ep):
+        k_start, k_uniform, k_goal = _episode_keys(key)
+        env = replace(params.env, goal=episode_goal(ep, params))
+        start = gw.reset(prng.uniform(k_start, jnp.uint32(0)), env).pos
+        eps = jax.lax.bitcast_convert_type(epsilon(ep, params.agent), jnp.uint32)
+        cells = jnp.stack([start, *env.goal, gw.cell_index(env.goal, env.width)])
+        return jnp.concatenate([k_uniform, k_goal, cells.astype(jnp.uint32), eps[None]])
+
+    return jax.vmap(row)(keys, episodes)
+
+
+def teacher_lookup(teachers: Teachers | None) -> Array | None:
+    """(n_teachers, n_states) int32 :func:`mtjax.advice.extremes` of every teacher row."""
+    if teachers is None:
+        return None
+    return jax.vmap(jax.vmap(extremes))(teachers.q)
+
+
+def play_init(
+    state: RunState, table: Array, params: RunParams, teachers: Teachers | None, goal_noise: bool
+) -> Play:
+    """The loop's carry at the start of the table's first episode."""
+    n, n_teachers = table.shape[0], state.scores.total.shape[0]
+    now, t = table[0], jnp.int32(0)
+    u, z = _draws(now, t, params, teachers, goal_noise)
+    return Play(
+        q=state.q,
+        scores=state.scores,
+        ep=jnp.int32(0),
+        pos=now[START].astype(jnp.int32),
+        t=t,
+        ret=jnp.float32(0.0),
+        advised=jnp.zeros((n_teachers,), jnp.int32),
+        now=now,
+        u=u,
+        z=z,
+        out=jnp.zeros((n, 3 + 2 * n_teachers), jnp.uint32),
+    )
+
+
+def _draws(now: Array, t: Array, params: RunParams, teachers, goal_noise: bool):
+    """Step ``t``'s uniforms and goal offset in the episode of table row ``now``.
+
+    They are drawn one step ahead and carried: computed where they are used, XLA fuses the
+    20-round hash into every consumer and recomputes it for each element of each consumer's
+    output, which cost several times the rest of the step.
+    """
+    k_uniform = now[K_UNIFORM : K_UNIFORM + 2]
+    counter = lambda j: (t * N_UNIFORMS + j).astype(jnp.uint32)  # noqa: E731
+    used = _columns(params, teachers)
+    # Separate arrays, not one (N_UNIFORMS,) row: a row makes XLA interleave the columns and
+    # give up vectorising the hash across lanes.
+    u = tuple(
+        prng.uniform(k_uniform, counter(j)) if j in used else jnp.float32(0) for j in range(7)
+    )
+    z = (jnp.float32(0), jnp.float32(0))
+    if goal_noise:
+        row = jnp.int32(0) if params.advice.sigma_per_episode else t
+        k_goal = now[K_GOAL : K_GOAL + 2]
+        z = tuple(prng.normal(k_goal, (row * 2 + i).astype(jnp.uint32)) for i in range(2))
+    return u, z
+
+
+def _columns(params: RunParams, teachers) -> tuple[int, ...]:
+    """The uniform columns this program reads (static): the others are never drawn."""
+    ties = params.agent.random_ties
+    used = [EXPLORE, RANDOM_ACTION] + [OWN_TIE] * ties
+    if teachers is not None:
+        used += [CONSULT, RIGHT] + [TEACHER_TIE] * ties
+        sel = params.selection
+        if sel.rule == "softmax" or (sel.rule != "goal" and sel.random_ties):
+            used.append(SELECT_TIE)
+    return tuple(used)
+
+
+def playing(c: Play) -> Array:
+    """() bool whether the stretch still has an episode to finish."""
+    return c.ep < c.out.shape[0]
+
+
+def play_result(c: Play) -> tuple[RunState, EpisodeMetrics]:
+    """The state and the (n, ...) metrics once every episode of the stretch has ended."""
+    n_teachers = c.advised.shape[0]
+    as_float = lambda x: jax.lax.bitcast_convert_type(x, jnp.float32)  # noqa: E731
+    metrics = EpisodeMetrics(
+        ret=as_float(c.out[:, 0]),
+        success=c.out[:, 1].astype(jnp.bool_),
+        length=c.out[:, 2].astype(jnp.int32),
+        advised=c.out[:, 3 : 3 + n_teachers].astype(jnp.int32),
+        scores=as_float(c.out[:, 3 + n_teachers :]),
+    )
+    return RunState(q=c.q, scores=c.scores), metrics
+
+
+class Decision(NamedTuple):
+    """What the learner does at a step: the first phase of :func:`play_step`."""
+
+    q_s: Array  # (n_actions,) float32 the learner's row of the state it acts from
+    action: Array  # () int32
+    teacher: Array  # () int32 the selected teacher (-1 without teachers)
+    consulted: Array  # () bool whether the selected teacher advised
+
+
+class Transition(NamedTuple):
+    """What the grid answers: the second phase of :func:`play_step`."""
+
+    pos: Array  # () int32 the state reached
+    t: Array  # () int32 steps taken in the episode
+    reward: Array  # () float32 the learner's reward
+    terminated: Array  # () bool the goal was reached
+    truncated: Array  # () bool the step limit ended the episode
+    r_teacher: Array  # () float32 the reward under the selected teacher's profile
+
+
+def _env(c: Play, params: RunParams) -> gw.EnvParams:
+    return replace(params.env, goal=c.now[GOAL : GOAL + 2].astype(jnp.int32))
+
+
+def choose_teacher(c: Play, params: RunParams, teachers) -> Array:
+    """() int32 the teacher selected at this step (-1 without teachers)."""
+    if teachers is None:
+        return jnp.int32(-1)
+    goal_seen = perceived_goal(_env(c, params).goal, params.advice.sigma, jnp.stack(c.z))
+    return select(params.selection, c.scores, goal_seen, teachers.goal, c.u[SELECT_TIE])
+
+
+def decide(c: Play, teacher: Array, params: RunParams, teachers, lookup) -> Decision:
+    """The learner's action: its own ε-greedy choice, or the selected teacher's advice."""
+    agent, u = params.agent, c.u
+    eps = jax.lax.bitcast_convert_type(c.now[EPS], jnp.float32)
+    q_s = c.q[c.pos]
     own = epsilon_greedy(q_s, eps, u[EXPLORE], u[RANDOM_ACTION], u[OWN_TIE], agent.random_ties)
     if teachers is None:
-        return own, jnp.int32(-1), jnp.bool_(False)
-    goal_seen = perceived_goal(env.goal, params.advice.sigma, z)
-    idx = select(params.selection, c.scores, goal_seen, teachers.goal, u[SELECT_TIE])
-    advice = advise(
-        teachers.q[idx, c.env.pos],
-        u[RIGHT],
-        u[TEACHER_TIE],
-        params.advice.omega,
-        agent.random_ties,
-    )
+        return Decision(q_s, own, teacher, jnp.bool_(False))
+    packed = lookup.reshape(-1)[teacher * params.env.n_states + c.pos]
+    omega = params.advice.omega
+    advice = advise_extremes(packed, u[RIGHT], u[TEACHER_TIE], omega, agent.random_ties)
     consulted = u[CONSULT] < params.advice.rho
-    return jnp.where(consulted, advice, own), idx, consulted
+    return Decision(q_s, jnp.where(consulted, advice, own), teacher, consulted)
 
 
-def _step(params: RunParams, teachers: Teachers | None, eps, env, c: _StepCarry, xs):
-    u, z = xs
-    active = ~c.done
-    action, idx, consulted = _choose(params, teachers, c, eps, env, u, z)
-    nxt, reward, terminated, truncated = gw.step(c.env, action, env)
-    no_bootstrap = terminated | (truncated & ~params.agent.bootstrap_timeout)
-    q = q_update(c.q, c.env.pos, action, reward, nxt.pos, no_bootstrap, params.agent, active)
+def transition(c: Play, d: Decision, params: RunParams, teachers, one: Array) -> Transition:
+    """The grid's step from the learner's state under its decision (outputs :func:`fence`d)."""
+    nxt, reward, terminated, truncated = gw.step(gw.EnvState(c.pos, c.t), d.action, _env(c, params))
+    ended = fence(terminated.astype(jnp.int32) + 2 * truncated.astype(jnp.int32), one)
+    terminated, truncated = (ended & 1) == 1, ended >= 2
+    r_teacher = jnp.float32(0.0)
+    if teachers is not None:
+        profile = jax.tree.map(lambda leaf: pick(leaf, d.teacher), teachers.reward)
+        r_teacher = gw.transition_reward(terminated, truncated, profile)
+    reward = gw.transition_reward(terminated, truncated, _env(c, params).reward)
+    return Transition(fence(nxt.pos, one), nxt.t, reward, terminated, truncated, r_teacher)
+
+
+def advance(
+    c: Play, d: Decision, e: Transition, table: Array, params: RunParams, teachers, goal_noise
+) -> Play:
+    """Learns from the transition, records a finished episode and starts the next one."""
+    n = table.shape[0]
+    active = playing(c)
+    no_bootstrap = e.terminated | (e.truncated & ~params.agent.bootstrap_timeout)
+    q = q_update_rows(
+        c.q, c.pos, d.action, d.q_s, e.reward, c.q[e.pos], no_bootstrap, params.agent, active
+    )
     scores, advised = c.scores, c.advised
     if teachers is not None:
-        profile = jax.tree.map(lambda leaf: leaf[idx], teachers.reward)
-        r_teacher = gw.transition_reward(terminated, truncated, profile)
-        credited = active & (consulted | params.selection.credit_selected)
-        scores = credit(scores, idx, r_teacher, credited)
-        hit = (jnp.arange(advised.shape[0]) == idx) & consulted & active
-        advised = advised + hit.astype(jnp.int32)
-    carry = _StepCarry(
-        env=jax.tree.map(lambda n, o: jnp.where(active, n, o), nxt, c.env),
+        credited = active & (d.consulted | params.selection.credit_selected)
+        scores = credit(scores, d.teacher, e.r_teacher, credited)
+        hit = jnp.where(d.consulted, d.teacher, advised.shape[0])  # out of range: dropped
+        advised = advised.at[hit].add(1, mode="drop")
+    ret = c.ret + e.reward
+    ended = e.terminated | e.truncated
+    success = e.pos == c.now[GOAL_CELL].astype(jnp.int32)
+    record = _metrics_row(ret, success, e.t, advised, scores.total)
+    out = c.out.at[jnp.where(active & ended, c.ep, n)].set(record, mode="drop")
+    following = table[jnp.minimum(c.ep + 1, n - 1)]
+    restart = active & ended
+    keep = lambda new, old: jnp.where(active, new, old)  # noqa: E731
+    zero = lambda x: jnp.where(restart, jnp.zeros_like(x), x)  # noqa: E731
+    now, t = jnp.where(restart, following, c.now), zero(keep(e.t, c.t))
+    u, z = _draws(now, t, params, teachers, goal_noise)
+    return Play(
         q=q,
         scores=scores,
-        done=c.done | terminated | truncated,
-        ret=c.ret + jnp.where(active, reward, 0.0),
-        advised=advised,
+        ep=c.ep + restart.astype(jnp.int32),
+        pos=jnp.where(restart, following[START].astype(jnp.int32), keep(e.pos, c.pos)),
+        t=t,
+        ret=zero(keep(ret, c.ret)),
+        advised=zero(keep(advised, c.advised)),
+        now=now,
+        u=u,
+        z=z,
+        out=out,
     )
-    return carry, None
+
+
+def play_step(
+    c: Play,
+    table: Array,
+    params: RunParams,
+    teachers: Teachers | None,
+    lookup: Array | None,
+    goal_noise: bool,
+) -> Play:
+    """One step of the run; the step after an episode's last one starts the next episode.
+
+    The step is four phases, :func:`choose_teacher`, :func:`decide`, :func:`transition` and
+    :func:`advance`; what a phase hands on passes :func:`fence`.
+
+    Args:
+      c: the carry.
+      table: (n, TABLE_WORDS) the stretch's :func:`episode_table`.
+      params: the run.
+      teachers: the advisers, or None for Q-learning alone.
+      lookup: :func:`teacher_lookup` of ``teachers``.
+      goal_noise: static; False skips drawing the perceived-goal offsets, exact where σ = 0.
+
+    Returns:
+      The carry after the step; unchanged once the stretch is done.
+    """
+    one = jnp.minimum(c.t, 0) + 1  # 1, but not a constant XLA can see through (t >= 0)
+    teacher = fence(choose_teacher(c, params, teachers), one)
+    d = decide(c, teacher, params, teachers, lookup)
+    d = d._replace(action=fence(d.action, one))
+    e = transition(c, d, params, teachers, one)
+    return advance(c, d, e, table, params, teachers, goal_noise)
+
+
+def fence(x: Array, one: Array) -> Array:
+    """``x`` unchanged (an int32 divided by a runtime 1), computed once for all its consumers.
+
+    XLA on CPU fuses an elementwise chain into every consumer and recomputes it there, for each
+    element of each consumer's output; a step's decision feeds some twenty consumers, several of
+    them per-teacher rows, so the step cost several times its arithmetic. XLA does not duplicate
+    an integer division by a value it cannot see (``optimization_barrier`` does not survive to
+    fusion on CPU), so the chain up to here is computed once and its result is materialised.
+    """
+    return jax.lax.div(x, one)
+
+
+def _metrics_row(ret, success, length, advised, scores) -> Array:
+    bits = lambda x: jax.lax.bitcast_convert_type(x, jnp.uint32)  # noqa: E731
+    head = jnp.stack([bits(ret), success.astype(jnp.uint32), length.astype(jnp.uint32)])
+    return jnp.concatenate([head, advised.astype(jnp.uint32), bits(scores)])
+
+
+def goal_noise_needed(params: RunParams, teachers: Teachers | None) -> bool:
+    """Whether a run draws perceived-goal offsets: goal-similarity selection with teachers."""
+    return teachers is not None and params.selection.rule == "goal"
+
+
+def play(
+    state: RunState,
+    table: Array,
+    params: RunParams,
+    teachers: Teachers | None,
+    goal_noise: bool | None = None,
+) -> tuple[RunState, EpisodeMetrics]:
+    """Plays every episode of ``table`` from ``state``: one run's step loop.
+
+    Args:
+      state: the learner's table and the teachers' scores before the first episode.
+      table: (n, TABLE_WORDS) :func:`episode_table` of the episodes to play.
+      params: the run.
+      teachers: the advisers, or None.
+      goal_noise: static; default :func:`goal_noise_needed`.
+
+    Returns:
+      The state after the last episode and (n, ...) metrics.
+    """
+    goal_noise = goal_noise_needed(params, teachers) if goal_noise is None else goal_noise
+    lookup = teacher_lookup(teachers)
+    step = lambda c: play_step(c, table, params, teachers, lookup, goal_noise)  # noqa: E731
+    start = play_init(state, table, params, teachers, goal_noise)
+    return play_result(jax.lax.while_loop(playing, step, start))
 
 
 def episode(
@@ -173,29 +429,9 @@ def episode(
     Returns:
       The state after the episode and its metrics.
     """
-    env = replace(params.env, goal=episode_goal(ep, params))
-    goal_noise = teachers is not None and params.selection.rule == "goal"
-    noise = draw_noise(key, params, goal_noise)
-    n_teachers = state.scores.total.shape[0]
-    carry = _StepCarry(
-        env=gw.reset(noise.start, env),
-        q=state.q,
-        scores=state.scores,
-        done=jnp.bool_(False),
-        ret=jnp.float32(0.0),
-        advised=jnp.zeros((n_teachers,), jnp.int32),
-    )
-    eps = epsilon(ep, params.agent)
-    step = lambda c, xs: _step(params, teachers, eps, env, c, xs)  # noqa: E731
-    carry, _ = jax.lax.scan(step, carry, (noise.uniforms, noise.goal_offset))
-    metrics = EpisodeMetrics(
-        ret=carry.ret,
-        success=carry.env.pos == gw.cell_index(env.goal, env.width),
-        length=carry.env.t,
-        advised=carry.advised,
-        scores=carry.scores.total,
-    )
-    return RunState(q=carry.q, scores=carry.scores), metrics
+    table = episode_table(key[None], jnp.asarray(ep, jnp.int32)[None], params)
+    state, metrics = play(state, table, params, teachers)
+    return state, jax.tree.map(lambda x: x[0], metrics)
 
 
 def run_episodes(
@@ -211,11 +447,14 @@ def run_episodes(
     Returns:
       The state after them and their metrics, each with a leading (n,) axis.
     """
+    return play(state, stretch_table(key, first, params, n), params, teachers)
 
-    def body(s, ep):
-        return episode(jax.random.fold_in(key, ep), s, ep, params, teachers)
 
-    return jax.lax.scan(body, state, first + jnp.arange(n, dtype=jnp.int32))
+def stretch_table(key: PRNGKey, first: Array, params: RunParams, n: int) -> Array:
+    """:func:`episode_table` of episodes ``first .. first + n - 1`` of the run keyed ``key``."""
+    episodes = first + jnp.arange(n, dtype=jnp.int32)
+    keys = jax.vmap(lambda ep: jax.random.fold_in(key, ep))(episodes)
+    return episode_table(keys, episodes, params)
 
 
 def run(

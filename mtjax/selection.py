@@ -73,12 +73,17 @@ def init_scores(n_teachers: int) -> Scores:
 
 
 def credit(scores: Scores, teacher: Array, reward: Array, apply: Array) -> Scores:
-    """Adds ``reward`` to ``teacher``'s scores where ``apply`` is True."""
-    hit = (jnp.arange(scores.total.shape[0]) == teacher) & apply
+    """Adds ``reward`` to ``teacher``'s scores where ``apply`` is True.
+
+    A scatter at the teacher's index rather than a select over all teachers: the reward is
+    then computed once, not once per teacher (XLA on CPU recomputes a fused chain per element).
+    """
+    index = jnp.where(apply, teacher, scores.total.shape[0])  # out of range: dropped
+    add = lambda x, v: x.at[index].add(v, mode="drop")  # noqa: E731
     return Scores(
-        total=jnp.where(hit, scores.total + reward, scores.total),
-        count=jnp.where(hit, scores.count + 1.0, scores.count),
-        sq_total=jnp.where(hit, scores.sq_total + reward * reward, scores.sq_total),
+        total=add(scores.total, reward),
+        count=add(scores.count, jnp.float32(1.0)),
+        sq_total=add(scores.sq_total, reward * reward),
     )
 
 
