@@ -19,6 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from mtjax import rundir
 from mtjax.config import build_experiments, register_schema
+from mtjax.devices import use_cpu_cores
 from mtjax.pipeline import Study, run_study
 from mtjax.tables import config_labels
 from mtjax.validate import ConfigError, NumericalError
@@ -79,6 +80,7 @@ register_schema()
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     """The Hydra entry point: one job of a run or multirun."""
+    use_cpu_cores()
     hc = HydraConfig.get()
     try:
         study = run(cfg, hc.runtime.output_dir, list(hc.overrides.task))
