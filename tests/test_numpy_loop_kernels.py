@@ -1,18 +1,12 @@
 """Hand-checked facts about the kernels of the plain NumPy reference loop."""
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_numpy_loop
 
-_PATH = Path(__file__).resolve().parents[1] / "experiments" / "numpy_loop.py"
-_SPEC = importlib.util.spec_from_file_location("numpy_loop", _PATH)
-nl = importlib.util.module_from_spec(_SPEC)
-sys.modules.setdefault("numpy_loop", nl)  # dataclasses look their module up by name
-_SPEC.loader.exec_module(nl)
+nl = load_numpy_loop()
 
 OPT = nl.Options()
 STANDARD = nl.STANDARD
