@@ -8,14 +8,12 @@ wherever it is exercised. Statistical assertions derive their bounds from the sa
 from __future__ import annotations
 
 import functools
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import jax
 
 import mtjax
+from mtjax.bench import load_numpy_loop  # noqa: F401  (re-exported for the tests)
 from mtjax.execute import experiment_keys, train_shared
 
 jax.config.update("jax_debug_key_reuse", True)
@@ -62,15 +60,3 @@ def drift_teachers():
     """The five drift specialists as ``run_grid(seed=DRIFT_SEED)`` trains them."""
     _, teachers_root = experiment_keys(DRIFT_SEED)
     return train_shared(teachers_root, mtjax.drift_specialists(), drift_base(), TEACHER_EPISODES)
-
-
-def load_numpy_loop():
-    """``experiments/numpy_loop.py`` (a script, not part of the package) as a module."""
-    if "numpy_loop" in sys.modules:
-        return sys.modules["numpy_loop"]
-    path = Path(__file__).resolve().parents[1] / "experiments" / "numpy_loop.py"
-    spec = importlib.util.spec_from_file_location("numpy_loop", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["numpy_loop"] = module  # dataclasses look their module up by name
-    spec.loader.exec_module(module)
-    return module
