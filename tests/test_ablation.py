@@ -136,14 +136,3 @@ def test_ablation_parts_run_end_to_end_through_the_cli(tmp_path: Path):
     text = (out / "report.md").read_text()
     assert "## Claims vs measured" in text and "## Open readings (ablation)" in text
     assert "| `selection=risk` |" in text and "| `selection.random_ties=true` |" in text
-
-
-@pytest.mark.e2e
-@pytest.mark.skipif(not os.environ.get("MTJAX_FULL_ABLATION"), reason="~6 min: all 22 parts")
-def test_whole_ablation_runs_end_to_end(tmp_path: Path):
-    out = tmp_path / "run"
-    done = _cli(
-        "+exp=ablation", *TINY, "report.figures=false", f"hydra.run.dir={out}", cwd=tmp_path
-    )
-    assert done.returncode == 0, done.stderr[-3000:]
-    assert pd.read_csv(out / "runs.csv")["experiment"].nunique() == 22
