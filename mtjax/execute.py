@@ -92,11 +92,16 @@ def play_lanes(state, tables, *, params, teachers, lookup, goal_noise: bool, per
     )
     init = functools.partial(play_init, goal_noise=goal_noise)
     carry = jax.vmap(init, in_axes=(0, 0, 0, t_axis))(state, tables, params, teachers)
-    carry = jax.lax.while_loop(
-        lambda c: jnp.any(jax.vmap(playing)(c)),
-        lambda c: step(c, tables, params, teachers, lookup),
-        carry,
-    )
+    import os
+
+    K = int(os.environ.get("UNROLL", "1"))
+
+    def body(c):
+        for _ in range(K):
+            c = step(c, tables, params, teachers, lookup)
+        return c
+
+    carry = jax.lax.while_loop(lambda c: jnp.any(jax.vmap(playing)(c)), body, carry)
     return jax.vmap(play_result)(carry)
 
 
@@ -201,26 +206,30 @@ def _init(params: RunParams, n_teachers: int) -> RunState:
     return jax.vmap(lambda p: init_state(p, n_teachers))(params)
 
 
-def _layout(n_runs: int, n_devices: int, group: int) -> tuple[int, int]:
-    """``(padded runs, lanes per group)``: equal groups of at most ``group`` on every device."""
-    per_device = -(-n_runs // n_devices)
-    n_groups = -(-per_device // max(group, 1))
-    lanes = -(-per_device // n_groups)
-    return n_devices * n_groups * lanes, lanes
+class Layout(NamedTuple):
+    """Where each run goes: groups of ``lanes`` consecutive runs, dealt round-robin to devices.
+
+    Consecutive runs of a configuration-major grid are one configuration's seeds, which finish
+    at similar times, so they make a group; dealing groups in turn balances the devices (the
+    slow configurations come first in the grid). The last run fills the padding.
+    """
+
+    order: np.ndarray  # (size,) int: run placed at each lane (padding repeats the last run)
+    positions: np.ndarray  # (n_runs,) int: lane of each run
+    lanes: int  # runs per group
 
 
-def _take(tree, sl):
-    return jax.tree.map(lambda x: x[sl], tree)
-
-
-def _pad_runs(tree, size: int):
-    """Pads the leading run axis to ``size`` by repeating the last run (results discarded)."""
-
-    def pad(x):
-        extra = size - x.shape[0]
-        return x if extra == 0 else jnp.concatenate([x, jnp.repeat(x[-1:], extra, axis=0)])
-
-    return jax.tree.map(pad, tree)
+def layout(n_runs: int, n_devices: int, group: int) -> Layout:
+    """The :class:`Layout` of ``n_runs`` runs over ``n_devices`` in groups of up to ``group``."""
+    lanes = max(1, min(group, -(-n_runs // n_devices)))
+    n_groups = -(-n_runs // lanes)
+    n_groups = -(-n_groups // n_devices) * n_devices
+    dealt = np.concatenate([np.arange(d, n_groups, n_devices) for d in range(n_devices)])
+    order = (dealt[:, None] * lanes + np.arange(lanes)).reshape(-1)
+    positions = np.empty(n_runs, np.int64)
+    real = order < n_runs
+    positions[order[real]] = np.flatnonzero(real)
+    return Layout(np.minimum(order, n_runs - 1), positions, lanes)
 
 
 def _concat(parts: list[EpisodeMetrics]) -> EpisodeMetrics:
@@ -263,16 +272,18 @@ def run_block(
     chunk = min(chunk or n_episodes, n_episodes)
     n_teachers = 0 if teachers is None else teachers.q.shape[-3]
     n_devices = 1 if mesh is None else mesh.size
-    size, lanes = _layout(n_runs, n_devices, group)
+    lay = layout(n_runs, n_devices, group)
+    place = lambda tree: jax.tree.map(lambda x: x[lay.order], tree)  # noqa: E731
+    unplace = lambda tree: jax.tree.map(lambda x: x[lay.positions], tree)  # noqa: E731
     goal_noise = goal_noise_needed(params, teachers) and bool(
         np.any(np.asarray(params.advice.sigma))
     )
-    keys_p, params_p = _pad_runs(keys, size), _pad_runs(params, size)
-    teachers_p = _pad_runs(teachers, size) if per_run_teachers else teachers
+    keys_p, params_p = place(keys), place(params)
+    teachers_p = place(teachers) if per_run_teachers else teachers
     if resume is None:
         state, first, parts = _init(params_p, n_teachers), 0, []
     else:
-        state = _pad_runs(jax.tree.map(jnp.asarray, resume.state), size)
+        state = place(jax.tree.map(jnp.asarray, resume.state))
         first, parts = resume.next_episode, [resume.metrics]
     if mesh is not None:
         runs = NamedSharding(mesh, PartitionSpec("runs"))
@@ -290,12 +301,11 @@ def run_block(
             n=take,
             per_run=per_run_teachers,
             goal_noise=goal_noise,
-            group=lanes,
+            group=lay.lanes,
             mesh=mesh,
         )
-        parts.append(_take(jax.device_get(metrics), slice(n_runs)))
+        parts.append(unplace(jax.device_get(metrics)))
         first += take
         if on_chunk is not None:
-            host_state = _take(jax.device_get(state), slice(n_runs))
-            on_chunk(Progress(block, first, host_state, parts[-1]))
-    return _take(jax.device_get(state), slice(n_runs)), _concat(parts)
+            on_chunk(Progress(block, first, unplace(jax.device_get(state)), parts[-1]))
+    return unplace(jax.device_get(state)), _concat(parts)

@@ -23,7 +23,7 @@ from mtjax import env as gw
 from mtjax import prng
 from mtjax.advice import AdviceParams, advise_extremes, extremes, perceived_goal
 from mtjax.qlearning import AgentParams, epsilon, epsilon_greedy, pick, q_update_rows
-from mtjax.selection import Scores, SelectionParams, credit, init_scores, select
+from mtjax.selection import Scores, SelectionParams, init_scores, select
 from mtjax.types import Array, PRNGKey, pytree_dataclass, replace, static_field
 
 if TYPE_CHECKING:
@@ -74,14 +74,13 @@ class Play(NamedTuple):
     """A run in the middle of a stretch of episodes: the carry of the step loop."""
 
     q: Array  # (n_states, n_actions) float32 the learner's table
-    scores: Scores  # (n_teachers,) running credit of each teacher
+    ledger: Array  # (n_teachers, 4) float32 per teacher: C_i, n_i, Σ r², advised this episode
     ep: Array  # () int32 row of the episode table being played; n when the stretch is done
     pos: Array  # () int32 state index
     t: Array  # () int32 steps taken in this episode
     ret: Array  # () float32 return so far
-    advised: Array  # (n_teachers,) int32 advised steps so far
     now: Array  # (TABLE_WORDS,) uint32 the episode table's row of this episode
-    u: tuple[Array, ...]  # N_UNIFORMS () float32 this step's uniforms (0 where never read)
+    u: Array  # (len(_columns),) float32 this step's uniforms, the columns the program reads
     z: tuple[Array, Array]  # () float32 this step's perceived-goal offset (row, col)
     out: Array  # (n, 3 + 2 n_teachers) uint32 metrics of finished episodes (floats as bits)
 
@@ -164,12 +163,11 @@ def play_init(
     u, z = _draws(now, t, params, teachers, goal_noise)
     return Play(
         q=state.q,
-        scores=state.scores,
+        ledger=jnp.stack([*state.scores, jnp.zeros_like(state.scores.total)], axis=-1),
         ep=jnp.int32(0),
         pos=now[START].astype(jnp.int32),
         t=t,
         ret=jnp.float32(0.0),
-        advised=jnp.zeros((n_teachers,), jnp.int32),
         now=now,
         u=u,
         z=z,
@@ -185,19 +183,20 @@ def _draws(now: Array, t: Array, params: RunParams, teachers, goal_noise: bool):
     output, which cost several times the rest of the step.
     """
     k_uniform = now[K_UNIFORM : K_UNIFORM + 2]
-    counter = lambda j: (t * N_UNIFORMS + j).astype(jnp.uint32)  # noqa: E731
-    used = _columns(params, teachers)
-    # Separate arrays, not one (N_UNIFORMS,) row: a row makes XLA interleave the columns and
-    # give up vectorising the hash across lanes.
-    u = tuple(
-        prng.uniform(k_uniform, counter(j)) if j in used else jnp.float32(0) for j in range(7)
-    )
+    used = jnp.asarray(_columns(params, teachers), jnp.int32)
+    u = prng.uniform(k_uniform, (t * N_UNIFORMS + used).astype(jnp.uint32))
     z = (jnp.float32(0), jnp.float32(0))
     if goal_noise:
         row = jnp.int32(0) if params.advice.sigma_per_episode else t
         k_goal = now[K_GOAL : K_GOAL + 2]
         z = tuple(prng.normal(k_goal, (row * 2 + i).astype(jnp.uint32)) for i in range(2))
     return u, z
+
+
+def _uniforms(c: Play, params: RunParams, teachers) -> list[Array]:
+    """This step's N_UNIFORMS uniforms by column (0 in the columns never drawn)."""
+    used = _columns(params, teachers)
+    return [c.u[used.index(j)] if j in used else jnp.float32(0) for j in range(N_UNIFORMS)]
 
 
 def _columns(params: RunParams, teachers) -> tuple[int, ...]:
@@ -219,7 +218,7 @@ def playing(c: Play) -> Array:
 
 def play_result(c: Play) -> tuple[RunState, EpisodeMetrics]:
     """The state and the (n, ...) metrics once every episode of the stretch has ended."""
-    n_teachers = c.advised.shape[0]
+    n_teachers = c.ledger.shape[0]
     as_float = lambda x: jax.lax.bitcast_convert_type(x, jnp.float32)  # noqa: E731
     metrics = EpisodeMetrics(
         ret=as_float(c.out[:, 0]),
@@ -228,7 +227,11 @@ def play_result(c: Play) -> tuple[RunState, EpisodeMetrics]:
         advised=c.out[:, 3 : 3 + n_teachers].astype(jnp.int32),
         scores=as_float(c.out[:, 3 + n_teachers :]),
     )
-    return RunState(q=c.q, scores=c.scores), metrics
+    return RunState(q=c.q, scores=_scores(c.ledger)), metrics
+
+
+def _scores(ledger: Array) -> Scores:
+    return Scores(total=ledger[:, 0], count=ledger[:, 1], sq_total=ledger[:, 2])
 
 
 class Decision(NamedTuple):
@@ -260,12 +263,13 @@ def choose_teacher(c: Play, params: RunParams, teachers) -> Array:
     if teachers is None:
         return jnp.int32(-1)
     goal_seen = perceived_goal(_env(c, params).goal, params.advice.sigma, jnp.stack(c.z))
-    return select(params.selection, c.scores, goal_seen, teachers.goal, c.u[SELECT_TIE])
+    u = _uniforms(c, params, teachers)
+    return select(params.selection, _scores(c.ledger), goal_seen, teachers.goal, u[SELECT_TIE])
 
 
 def decide(c: Play, teacher: Array, params: RunParams, teachers, lookup) -> Decision:
     """The learner's action: its own ε-greedy choice, or the selected teacher's advice."""
-    agent, u = params.agent, c.u
+    agent, u = params.agent, _uniforms(c, params, teachers)
     eps = jax.lax.bitcast_convert_type(c.now[EPS], jnp.float32)
     q_s = c.q[c.pos]
     own = epsilon_greedy(q_s, eps, u[EXPLORE], u[RANDOM_ACTION], u[OWN_TIE], agent.random_ties)
@@ -301,16 +305,14 @@ def advance(
     q = q_update_rows(
         c.q, c.pos, d.action, d.q_s, e.reward, c.q[e.pos], no_bootstrap, params.agent, active
     )
-    scores, advised = c.scores, c.advised
+    ledger = c.ledger
     if teachers is not None:
         credited = active & (d.consulted | params.selection.credit_selected)
-        scores = credit(scores, d.teacher, e.r_teacher, credited)
-        hit = jnp.where(d.consulted, d.teacher, advised.shape[0])  # out of range: dropped
-        advised = advised.at[hit].add(1, mode="drop")
+        ledger = _book(ledger, d.teacher, e.r_teacher, d.consulted, credited)
     ret = c.ret + e.reward
     ended = e.terminated | e.truncated
     success = e.pos == c.now[GOAL_CELL].astype(jnp.int32)
-    record = _metrics_row(ret, success, e.t, advised, scores.total)
+    record = _metrics_row(ret, success, e.t, ledger[:, 3], ledger[:, 0])
     out = c.out.at[jnp.where(active & ended, c.ep, n)].set(record, mode="drop")
     following = table[jnp.minimum(c.ep + 1, n - 1)]
     restart = active & ended
@@ -320,12 +322,11 @@ def advance(
     u, z = _draws(now, t, params, teachers, goal_noise)
     return Play(
         q=q,
-        scores=scores,
+        ledger=jnp.where(restart & (jnp.arange(4) == 3), 0.0, ledger),
         ep=c.ep + restart.astype(jnp.int32),
         pos=jnp.where(restart, following[START].astype(jnp.int32), keep(e.pos, c.pos)),
         t=t,
         ret=zero(keep(ret, c.ret)),
-        advised=zero(keep(advised, c.advised)),
         now=now,
         u=u,
         z=z,
@@ -375,6 +376,13 @@ def fence(x: Array, one: Array) -> Array:
     fusion on CPU), so the chain up to here is computed once and its result is materialised.
     """
     return jax.lax.div(x, one)
+
+
+def _book(ledger: Array, teacher: Array, reward: Array, advised: Array, credited: Array) -> Array:
+    """:func:`mtjax.selection.credit` and the advised count, as one scatter into the ledger."""
+    index = jnp.where(credited, teacher, ledger.shape[0])  # out of range: dropped
+    row = jnp.stack([reward, jnp.float32(1.0), reward * reward, advised.astype(jnp.float32)])
+    return ledger.at[index].add(row, mode="drop")
 
 
 def _metrics_row(ret, success, length, advised, scores) -> Array:
