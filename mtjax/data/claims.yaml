@@ -1,4 +1,4 @@
-# The paper's quantitative claims (Mesto & Cruz, ACRA 2025; /work/shared/paper.tex), typed in by
+# The paper's quantitative claims (Mesto & Cruz, ACRA 2025; the source shared/paper.tex), typed in by
 # hand once, here and nowhere else. mtjax.audit measures each one from a run's own outputs.
 #
 # Per claim:
