@@ -162,9 +162,35 @@ def _in_groups(fn, n_groups: int, per_run: bool):
     return grouped
 
 
-@functools.partial(
-    jax.jit, static_argnames=("n", "per_run", "goal_noise", "group", "mesh", "stretch")
-)
+# XLA's default copy insertion copies seven small carries of the step loop every step; its
+# region analysis sees they can be updated in place (4.8 -> 4.4 us per step of a 50-run group).
+CPU_OPTIONS = {"xla_cpu_copy_insertion_use_region_analysis": True}
+
+
+def tuned_jit(fn=None, **jit_kwargs):
+    """``jax.jit`` with :data:`CPU_OPTIONS`, or plain ``jax.jit`` where XLA does not know them."""
+    if fn is None:
+        return functools.partial(tuned_jit, **jit_kwargs)
+    tuned = jax.jit(fn, compiler_options=CPU_OPTIONS, **jit_kwargs)
+    plain = jax.jit(fn, **jit_kwargs)
+    state = {"tuned": True}
+
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        if state["tuned"]:
+            try:
+                return tuned(*args, **kwargs)
+            except jax.errors.JaxRuntimeError as err:
+                if "compile option" not in str(err):
+                    raise
+                state["tuned"] = False
+        return plain(*args, **kwargs)
+
+    call.lower = lambda *a, **k: (tuned if state["tuned"] else plain).lower(*a, **k)
+    return call
+
+
+@tuned_jit(static_argnames=("n", "per_run", "goal_noise", "group", "mesh", "stretch"))
 def _advance(
     keys,
     state,
