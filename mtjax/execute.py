@@ -26,7 +26,6 @@ from mtjax.rollout import (
     play_init,
     play_result,
     play_step,
-    playing,
     stretch_table,
     teacher_lookup,
 )
@@ -90,18 +89,12 @@ def play_lanes(state, tables, *, params, teachers, lookup, goal_noise: bool, per
     step = jax.vmap(
         functools.partial(play_step, goal_noise=goal_noise), in_axes=(0, 0, 0, t_axis, t_axis)
     )
-    init = functools.partial(play_init, goal_noise=goal_noise)
-    carry = jax.vmap(init, in_axes=(0, 0, 0, t_axis))(state, tables, params, teachers)
-    import os
-
-    K = int(os.environ.get("UNROLL", "1"))
-
-    def body(c):
-        for _ in range(K):
-            c = step(c, tables, params, teachers, lookup)
-        return c
-
-    carry = jax.lax.while_loop(lambda c: jnp.any(jax.vmap(playing)(c)), body, carry)
+    init = jax.vmap(functools.partial(play_init, goal_noise=goal_noise), in_axes=(0, 0, 0, t_axis))
+    carry = jax.lax.while_loop(
+        lambda c: jnp.min(c.ep) < tables.shape[1],  # a lane still plays
+        lambda c: step(c, tables, params, teachers, lookup),
+        init(state, tables, params, teachers),
+    )
     return jax.vmap(play_result)(carry)
 
 
@@ -206,7 +199,9 @@ def _advance(
 ):
     """``n`` episodes of every lane from episode ``first``: groups of ``group`` lanes in turn on
     each device of ``mesh`` (or the default device)."""
-    tables = jax.vmap(stretch_table, in_axes=(0, None, 0, None))(keys, first, params, n)
+    t_axis = 0 if per_run else None
+    table = lambda k, p, t: stretch_table(k, first, p, n, t)  # noqa: E731
+    tables = jax.vmap(table, in_axes=(0, 0, t_axis))(keys, params, teachers)
     lookup = jax.vmap(teacher_lookup)(teachers) if per_run else teacher_lookup(teachers)
     n_devices = 1 if mesh is None else mesh.size
     n_groups = keys.shape[0] // n_devices // (group or keys.shape[0] // n_devices)

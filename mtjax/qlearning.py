@@ -148,10 +148,24 @@ def q_update_rows(
 
     Saves the two gathers of :func:`q_update`; the arithmetic is the same, so the result is too.
     """
+    value = q_update_value(a_tm1, row_tm1, r_t, row_t, terminal_t, params, apply)
+    return q.at[s_tm1, a_tm1].set(value)
+
+
+def q_update_value(
+    a_tm1: Array,
+    row_tm1: Array,
+    r_t: Array,
+    row_t: Array,
+    terminal_t: Array,
+    params: AgentParams,
+    apply: Array | bool = True,
+) -> Array:
+    """The value :func:`q_update` writes into ``Q[s_tm1, a_tm1]`` (the old one if not applied)."""
     q_tm1 = pick(row_tm1, a_tm1)
     target = r_t + jnp.where(terminal_t, 0.0, params.gamma * row_max(row_t))
     new = q_tm1 + params.alpha * (target - q_tm1)
-    return q.at[s_tm1, a_tm1].set(jnp.where(apply, new, q_tm1))
+    return jnp.where(apply, new, q_tm1)
 
 
 def pick(row: Array, index: Array) -> Array:

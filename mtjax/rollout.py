@@ -22,7 +22,7 @@ import jax.numpy as jnp
 from mtjax import env as gw
 from mtjax import prng
 from mtjax.advice import AdviceParams, advise_extremes, extremes, perceived_goal
-from mtjax.qlearning import AgentParams, epsilon, epsilon_greedy, pick, q_update_rows
+from mtjax.qlearning import AgentParams, epsilon, epsilon_greedy, pick, q_update_value
 from mtjax.selection import Scores, SelectionParams, init_scores, select
 from mtjax.types import Array, PRNGKey, pytree_dataclass, replace, static_field
 
@@ -34,8 +34,8 @@ EXPLORE, RANDOM_ACTION, OWN_TIE, CONSULT, RIGHT, TEACHER_TIE, SELECT_TIE = range
 N_UNIFORMS = 7
 
 # Words of a row of an episode table (see ``episode_table``).
-K_UNIFORM, K_GOAL, START, GOAL, GOAL_CELL, EPS = 0, 2, 4, 5, 7, 8
-TABLE_WORDS = 9
+K_UNIFORM, K_GOAL, START, GOAL, GOAL_CELL, EPS, NEAREST = 0, 2, 4, 5, 7, 8, 9
+TABLE_WORDS = 10
 
 
 @pytree_dataclass
@@ -77,6 +77,7 @@ class Play(NamedTuple):
     ledger: Array  # (n_teachers, 4) float32 per teacher: C_i, n_i, Σ r², advised this episode
     ep: Array  # () int32 row of the episode table being played; n when the stretch is done
     pos: Array  # () int32 state index
+    row: Array  # (n_actions,) float32 Q[pos], kept up to date so a step need not look it up
     t: Array  # () int32 steps taken in this episode
     ret: Array  # () float32 return so far
     now: Array  # (TABLE_WORDS,) uint32 the episode table's row of this episode
@@ -123,17 +124,21 @@ def _goal_offset(k_goal: Array, t: Array, per_episode: bool) -> Array:
     return prng.normal(k_goal[..., None, :], counters)
 
 
-def episode_table(keys: PRNGKey, episodes: Array, params: RunParams) -> Array:
+def episode_table(
+    keys: PRNGKey, episodes: Array, params: RunParams, teachers: Teachers | None = None
+) -> Array:
     """What each episode of a stretch needs when it starts, drawn in bulk.
 
     Args:
       keys: (n,) the episodes' keys.
       episodes: (n,) int32 their 0-based indices (set ε and the drift goal).
       params: the run.
+      teachers: the advisers (their goals give each episode's nearest teacher), or None.
 
     Returns:
       (n, TABLE_WORDS) uint32 rows: the uniform and goal-noise keys (two words each), the start
-      cell, the goal (row, col) and its cell, and ε (float bits).
+      cell, the goal (row, col) and its cell, ε (float bits), and the teacher goal similarity
+      selects when the goal is seen exactly (0 without teachers).
     """
 
     def row(key, ep):
@@ -141,8 +146,14 @@ def episode_table(keys: PRNGKey, episodes: Array, params: RunParams) -> Array:
         env = replace(params.env, goal=episode_goal(ep, params))
         start = gw.reset(prng.uniform(k_start, jnp.uint32(0)), env).pos
         eps = jax.lax.bitcast_convert_type(epsilon(ep, params.agent), jnp.uint32)
+        nearest = jnp.int32(0)
+        if teachers is not None and params.selection.rule == "goal":
+            seen = perceived_goal(env.goal, params.advice.sigma, jnp.zeros(2, jnp.float32))
+            scores = init_scores(teachers.goal.shape[0])
+            nearest = select(params.selection, scores, seen, teachers.goal, jnp.float32(0))
         cells = jnp.stack([start, *env.goal, gw.cell_index(env.goal, env.width)])
-        return jnp.concatenate([k_uniform, k_goal, cells.astype(jnp.uint32), eps[None]])
+        words = [k_uniform, k_goal, cells.astype(jnp.uint32), eps[None]]
+        return jnp.concatenate([*words, nearest.astype(jnp.uint32)[None]])
 
     return jax.vmap(row)(keys, episodes)
 
@@ -166,6 +177,7 @@ def play_init(
         ledger=jnp.stack([*state.scores, jnp.zeros_like(state.scores.total)], axis=-1),
         ep=jnp.int32(0),
         pos=now[START].astype(jnp.int32),
+        row=state.q[now[START].astype(jnp.int32)],
         t=t,
         ret=jnp.float32(0.0),
         now=now,
@@ -271,7 +283,7 @@ def decide(c: Play, teacher: Array, params: RunParams, teachers, lookup) -> Deci
     """The learner's action: its own ε-greedy choice, or the selected teacher's advice."""
     agent, u = params.agent, _uniforms(c, params, teachers)
     eps = jax.lax.bitcast_convert_type(c.now[EPS], jnp.float32)
-    q_s = c.q[c.pos]
+    q_s = c.row
     own = epsilon_greedy(q_s, eps, u[EXPLORE], u[RANDOM_ACTION], u[OWN_TIE], agent.random_ties)
     if teachers is None:
         return Decision(q_s, own, teacher, jnp.bool_(False))
@@ -285,14 +297,15 @@ def decide(c: Play, teacher: Array, params: RunParams, teachers, lookup) -> Deci
 def transition(c: Play, d: Decision, params: RunParams, teachers, one: Array) -> Transition:
     """The grid's step from the learner's state under its decision (outputs :func:`fence`d)."""
     nxt, reward, terminated, truncated = gw.step(gw.EnvState(c.pos, c.t), d.action, _env(c, params))
-    ended = fence(terminated.astype(jnp.int32) + 2 * truncated.astype(jnp.int32), one)
-    terminated, truncated = (ended & 1) == 1, ended >= 2
+    flags = terminated.astype(jnp.int32) + 2 * truncated.astype(jnp.int32)
+    packed = fence(nxt.pos * 4 + flags, one)  # one fence for the state and how the step ended
+    pos, terminated, truncated = packed >> 2, (packed & 1) == 1, (packed & 2) == 2
     r_teacher = jnp.float32(0.0)
     if teachers is not None:
         profile = jax.tree.map(lambda leaf: pick(leaf, d.teacher), teachers.reward)
         r_teacher = gw.transition_reward(terminated, truncated, profile)
     reward = gw.transition_reward(terminated, truncated, _env(c, params).reward)
-    return Transition(fence(nxt.pos, one), nxt.t, reward, terminated, truncated, r_teacher)
+    return Transition(pos, nxt.t, reward, terminated, truncated, r_teacher)
 
 
 def advance(
@@ -301,21 +314,28 @@ def advance(
     """Learns from the transition, records a finished episode and starts the next one."""
     n = table.shape[0]
     active = playing(c)
-    no_bootstrap = e.terminated | (e.truncated & ~params.agent.bootstrap_timeout)
-    q = q_update_rows(
-        c.q, c.pos, d.action, d.q_s, e.reward, c.q[e.pos], no_bootstrap, params.agent, active
-    )
+    agent = params.agent
+    no_bootstrap = e.terminated | (e.truncated & ~agent.bootstrap_timeout)
+    ended = e.terminated | e.truncated
+    restart = active & ended
+    following = table[jnp.minimum(c.ep + 1, n - 1)]
+    pos = jnp.where(restart, following[START].astype(jnp.int32), jnp.where(active, e.pos, c.pos))
+    # One lookup serves the bootstrap (Q[s'] when the episode goes on) and the next step's row
+    # (Q[s'], or Q[start] of the next episode); only a bootstrapped time-out needs a second.
+    row = c.q[pos]
+    boot = c.q[e.pos] if agent.bootstrap_timeout else row
+    value = q_update_value(d.action, d.q_s, e.reward, boot, no_bootstrap, agent, active)
+    q = c.q.at[c.pos, d.action].set(value)
+    stay = pos == c.pos
+    row = jnp.where(stay & (jnp.arange(row.shape[0]) == d.action), value, row)
     ledger = c.ledger
     if teachers is not None:
         credited = active & (d.consulted | params.selection.credit_selected)
         ledger = _book(ledger, d.teacher, e.r_teacher, d.consulted, credited)
     ret = c.ret + e.reward
-    ended = e.terminated | e.truncated
     success = e.pos == c.now[GOAL_CELL].astype(jnp.int32)
     record = _metrics_row(ret, success, e.t, ledger[:, 3], ledger[:, 0])
     out = c.out.at[jnp.where(active & ended, c.ep, n)].set(record, mode="drop")
-    following = table[jnp.minimum(c.ep + 1, n - 1)]
-    restart = active & ended
     keep = lambda new, old: jnp.where(active, new, old)  # noqa: E731
     zero = lambda x: jnp.where(restart, jnp.zeros_like(x), x)  # noqa: E731
     now, t = jnp.where(restart, following, c.now), zero(keep(e.t, c.t))
@@ -324,7 +344,8 @@ def advance(
         q=q,
         ledger=jnp.where(restart & (jnp.arange(4) == 3), 0.0, ledger),
         ep=c.ep + restart.astype(jnp.int32),
-        pos=jnp.where(restart, following[START].astype(jnp.int32), keep(e.pos, c.pos)),
+        pos=pos,
+        row=row,
         t=t,
         ret=zero(keep(ret, c.ret)),
         now=now,
@@ -359,7 +380,10 @@ def play_step(
       The carry after the step; unchanged once the stretch is done.
     """
     one = jnp.minimum(c.t, 0) + 1  # 1, but not a constant XLA can see through (t >= 0)
-    teacher = fence(choose_teacher(c, params, teachers), one)
+    if teachers is not None and params.selection.rule == "goal" and not goal_noise:
+        teacher = c.now[NEAREST].astype(jnp.int32)  # the goal is seen exactly: the table's
+    else:
+        teacher = fence(choose_teacher(c, params, teachers), one)
     d = decide(c, teacher, params, teachers, lookup)
     d = d._replace(action=fence(d.action, one))
     e = transition(c, d, params, teachers, one)
@@ -437,7 +461,7 @@ def episode(
     Returns:
       The state after the episode and its metrics.
     """
-    table = episode_table(key[None], jnp.asarray(ep, jnp.int32)[None], params)
+    table = episode_table(key[None], jnp.asarray(ep, jnp.int32)[None], params, teachers)
     state, metrics = play(state, table, params, teachers)
     return state, jax.tree.map(lambda x: x[0], metrics)
 
@@ -455,14 +479,16 @@ def run_episodes(
     Returns:
       The state after them and their metrics, each with a leading (n,) axis.
     """
-    return play(state, stretch_table(key, first, params, n), params, teachers)
+    return play(state, stretch_table(key, first, params, n, teachers), params, teachers)
 
 
-def stretch_table(key: PRNGKey, first: Array, params: RunParams, n: int) -> Array:
+def stretch_table(
+    key: PRNGKey, first: Array, params: RunParams, n: int, teachers: Teachers | None = None
+) -> Array:
     """:func:`episode_table` of episodes ``first .. first + n - 1`` of the run keyed ``key``."""
     episodes = first + jnp.arange(n, dtype=jnp.int32)
     keys = jax.vmap(lambda ep: jax.random.fold_in(key, ep))(episodes)
-    return episode_table(keys, episodes, params)
+    return episode_table(keys, episodes, params, teachers)
 
 
 def run(
