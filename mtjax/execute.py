@@ -269,6 +269,7 @@ def run_block(
     resume: Progress | None = None,
     on_chunk: Callable[[Progress], None] | None = None,
     group: int = GROUP,
+    stretch: int = STRETCH,
 ) -> tuple[RunState, EpisodeMetrics]:
     """Runs one block of runs to the end, chunk by chunk.
 
@@ -285,6 +286,7 @@ def run_block(
       on_chunk: called after every chunk with the block's :class:`Progress`.
       group: runs per device that step together (consecutive runs: configuration-major grids
         keep a configuration's seeds, which finish at similar times, together).
+      stretch: at most this many episodes per step loop inside a chunk (see play_stretches).
 
     Returns:
       The final state and metrics (host arrays, leading (B, n_episodes) axes).
@@ -324,6 +326,7 @@ def run_block(
             goal_noise=goal_noise,
             group=lay.lanes,
             mesh=mesh,
+            stretch=stretch,
         )
         parts.append(unplace(jax.device_get(metrics)))
         first += take
