@@ -253,6 +253,14 @@ def layout(n_runs: int, n_devices: int, group: int) -> Layout:
     return Layout(np.minimum(order, n_runs - 1), positions, lanes)
 
 
+def _host_take(x, index: np.ndarray):
+    """``x[index]`` on the host (NumPy), typed keys included: no small program to compile."""
+    if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):
+        data = _host_take(jax.random.key_data(x), index)
+        return jax.random.wrap_key_data(data, impl=jax.random.key_impl(x))
+    return np.asarray(x)[index]
+
+
 def _concat(parts: list[EpisodeMetrics]) -> EpisodeMetrics:
     return jax.tree.map(lambda *xs: np.concatenate(xs, axis=1), *parts)
 
@@ -296,8 +304,8 @@ def run_block(
     n_teachers = 0 if teachers is None else teachers.q.shape[-3]
     n_devices = 1 if mesh is None else mesh.size
     lay = layout(n_runs, n_devices, group)
-    place = lambda tree: jax.tree.map(lambda x: x[lay.order], tree)  # noqa: E731
-    unplace = lambda tree: jax.tree.map(lambda x: x[lay.positions], tree)  # noqa: E731
+    place = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.order), tree)  # noqa: E731
+    unplace = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.positions), tree)  # noqa: E731
     goal_noise = goal_noise_needed(params, teachers) and bool(
         np.any(np.asarray(params.advice.sigma))
     )
@@ -306,7 +314,7 @@ def run_block(
     if resume is None:
         state, first, parts = _init(params_p, n_teachers), 0, []
     else:
-        state = place(jax.tree.map(jnp.asarray, resume.state))
+        state = place(resume.state)
         first, parts = resume.next_episode, [resume.metrics]
     if mesh is not None:
         runs = NamedSharding(mesh, PartitionSpec("runs"))
