@@ -12,6 +12,7 @@ from mtjax.qlearning import AgentParams, agent_params, epsilon, epsilon_greedy, 
 from mtjax.results import GridResult
 from mtjax.rollout import EpisodeMetrics, RunParams, RunState, episode, run, run_episodes
 from mtjax.selection import RULES, Scores, SelectionParams, credit, select, selection_params
+from mtjax.stream import Streamed, stream_grid
 from mtjax.study import run_grid
 from mtjax.teachers import (
     TeacherProfiles,
@@ -36,6 +37,7 @@ __all__ = [
     "RunState",
     "Scores",
     "SelectionParams",
+    "Streamed",
     "TeacherProfiles",
     "Teachers",
     "advice_params",
@@ -63,6 +65,7 @@ __all__ = [
     "select",
     "selection_params",
     "step",
+    "stream_grid",
     "teacher_profiles",
     "train_teachers",
 ]

@@ -6,6 +6,10 @@ counted) and peak memory (the peak resident set size of a fresh process that ran
 study), once per device count; then the plain per-step NumPy loop (``experiments/numpy_loop.py``)
 on a few runs of each experiment, at configurations drawn uniformly from the study's grid, and
 the ratio of the two per run and per real step, all in this one invocation.
+
+``python -m mtjax.bench --stream 100000`` instead runs the drift grid with 100,000 runs (4,000
+seeds per configuration) through ``mtjax.stream_grid``, block by block to Parquet files, and
+prints its wall time, steps per second, disk use and peak memory (bounded by one block).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 STUDIES = ("drift", "bias", "paper")
+GRID = (0.2, 0.4, 0.6, 0.8, 1.0)  # rho and omega of the drift grid
 NUMPY_LOOP = Path(__file__).resolve().parents[1] / "experiments" / "numpy_loop.py"
 
 
@@ -151,6 +156,45 @@ def machine() -> str:
     )
 
 
+def stream(runs: int, out: str, block: int, episodes: int) -> dict:
+    """The drift grid with ``runs`` runs (25 configurations), streamed block by block to ``out``.
+
+    Returns the wall time, the real steps, the block files and the peak RSS, which one block
+    bounds whatever ``runs`` is. A second call with the same ``out`` resumes.
+    """
+    from mtjax.devices import use_cpu_cores
+
+    use_cpu_cores()
+    import jax
+
+    import mtjax
+    from mtjax.stream import stream_grid
+
+    start = time.perf_counter()
+    streamed = stream_grid(
+        mtjax.drift_run(n_episodes=episodes),
+        {"rho": GRID, "omega": GRID},
+        out=out,
+        seeds=-(-runs // len(GRID) ** 2),
+        teachers=mtjax.drift_specialists(),
+        block=block,
+        chunk=min(episodes, 100),
+        progress=None,
+    )
+    wall = time.perf_counter() - start
+    return {
+        "runs": int(streamed.finite.size),
+        "finite": int(streamed.finite.sum()),
+        "blocks": len(streamed.files),
+        "disk_mb": sum(f.stat().st_size for f in streamed.files) / 2**20,
+        "steps": streamed.steps,
+        "wall_s": wall,
+        "steps_per_s": streamed.steps / wall,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "devices": len(jax.devices()),
+    }
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="5 seeds × 200 episodes")
@@ -160,7 +204,15 @@ def main(argv=None) -> None:
     ap.add_argument("--numpy-runs", type=int, default=5, help="NumPy-loop runs per experiment")
     ap.add_argument("--studies", nargs="+", default=list(STUDIES), choices=STUDIES)
     ap.add_argument("--child", choices=STUDIES, help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--stream", type=int, metavar="RUNS", help="only stream a drift grid of RUNS runs to disk"
+    )
+    ap.add_argument("--out", default="bench_stream", help="--stream's output directory")
+    ap.add_argument("--block", type=int, default=1250, help="runs per block with --stream")
     args = ap.parse_args(argv)
+    if args.stream:
+        print(json.dumps(stream(args.stream, args.out, args.block, args.episodes)))
+        return
     if args.quick:
         args.seeds, args.episodes = 5, 200
     if args.child:

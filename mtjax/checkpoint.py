@@ -113,3 +113,8 @@ class Checkpoint:
             at = stop
         metrics = jax.tree.map(lambda *xs: np.concatenate(xs, axis=1), *parts)
         return Progress(block, end, state, metrics)
+
+    def discard(self, block: int) -> None:
+        """Removes ``block``'s files (once its results are stored elsewhere); the stamp stays."""
+        for path in self.dir.glob(f"b{block:05d}_*.npz"):
+            path.unlink()

@@ -341,3 +341,72 @@ def run_block(
         if on_chunk is not None:
             on_chunk(Progress(block, first, unplace(jax.device_get(state)), parts[-1]))
     return unplace(jax.device_get(state)), _concat(parts)
+
+
+class Block(NamedTuple):
+    """A finished block of runs, as :func:`run_blocks` hands it on."""
+
+    index: int  # 0-based block number
+    runs: slice  # the block's runs in the stacked grid (configuration-major)
+    state: RunState  # host arrays, leading (block_runs,) axis
+    metrics: EpisodeMetrics  # host arrays, (block_runs, n_episodes, ...)
+
+    @property
+    def finite(self) -> np.ndarray:
+        """(block_runs,) bool: whether each run's Q-table, scores and returns stayed finite."""
+        return (
+            np.isfinite(self.state.q).all(axis=(1, 2))
+            & np.isfinite(self.state.scores.total).all(axis=1)
+            & np.isfinite(self.metrics.ret).all(axis=1)
+        )
+
+
+def block_slices(n_runs: int, block: int) -> list[slice]:
+    """The runs of each block: consecutive slices of ``block`` runs (the last may be shorter)."""
+    return [slice(lo, min(lo + block, n_runs)) for lo in range(0, n_runs, block)]
+
+
+def run_blocks(
+    keys: PRNGKey,
+    params: RunParams,
+    teachers: Teachers | None,
+    *,
+    block: int,
+    on_block: Callable[[Block], None],
+    per_run_teachers: bool = False,
+    skip: Callable[[int], bool] | None = None,
+    resume: Callable[[int], Progress | None] | None = None,
+    **run_block_kwargs,
+) -> None:
+    """Runs a stacked grid block by block, handing each finished block on and keeping none.
+
+    Memory is bounded by one block, whatever the number of runs: a block's results go to
+    ``on_block`` and are dropped here. Every block has the same size but perhaps the last, so
+    at most two programs compile.
+
+    Args:
+      keys: (R,) run keys.
+      params: run params with a leading (R,) axis.
+      teachers: shared teachers, per-run teachers (leading (R,) axis), or None.
+      block: runs per block.
+      on_block: called with each finished :class:`Block`.
+      per_run_teachers: whether ``teachers`` has a run axis.
+      skip: blocks (by index) not to run, e.g. those already on disk.
+      resume: the saved :class:`Progress` of a block, or None to start it afresh.
+      **run_block_kwargs: passed on to :func:`run_block` (``chunk``, ``mesh``, ``on_chunk`` ...).
+    """
+    for b, runs in enumerate(block_slices(keys.shape[0], block)):
+        if skip is not None and skip(b):
+            continue
+        index = np.arange(runs.start, runs.stop)
+        take = lambda tree, index=index: jax.tree.map(lambda x: _host_take(x, index), tree)  # noqa: E731
+        state, metrics = run_block(
+            take(keys),
+            take(params),
+            take(teachers) if per_run_teachers else teachers,
+            per_run_teachers=per_run_teachers,
+            block=b,
+            resume=None if resume is None else resume(b),
+            **run_block_kwargs,
+        )
+        on_block(Block(b, runs, state, metrics))

@@ -48,18 +48,43 @@ class GridResult:
         swept), the swept axes, ``seed``, ``episode``, ``return``, ``success``, ``length``,
         ``advised`` and ``advised_T0`` … ``advised_T{n-1}``.
         """
-        n_configs, n_seeds, n_episodes = self.metrics["return"].shape
-        per_config = n_seeds * n_episodes
-        frame = {name: np.full(n_configs * per_config, v) for name, v in constants.items()}
-        for name in self.configs.columns:
-            frame[name] = np.repeat(self.configs[name].to_numpy(), per_config)
-        frame["seed"] = np.tile(np.repeat(np.arange(n_seeds), n_episodes), n_configs)
-        frame["episode"] = np.tile(np.arange(n_episodes), n_configs * n_seeds)
-        for name in ("return", "success", "length"):
-            frame[name] = self.metrics[name].reshape(-1)
-        advised = self.metrics["advised"]
-        advised = advised.reshape(advised.shape[0] * per_config, advised.shape[-1])
-        frame["advised"] = advised.sum(axis=1)
-        for i in range(advised.shape[1]):
-            frame[f"advised_T{i}"] = advised[:, i]
-        return pd.DataFrame(frame)
+        n_configs, n_seeds = self.metrics["return"].shape[:2]
+        flat = {k: v.reshape(n_configs * n_seeds, *v.shape[2:]) for k, v in self.metrics.items()}
+        config = np.repeat(np.arange(n_configs), n_seeds)
+        seed = np.tile(np.arange(n_seeds), n_configs)
+        return episode_frame(self.configs, config, seed, flat, **constants)
+
+
+def episode_frame(
+    configs: pd.DataFrame,
+    config: np.ndarray,
+    seed: np.ndarray,
+    metrics: dict[str, np.ndarray],
+    **constants,
+) -> pd.DataFrame:
+    """One row per run and episode, for runs given by their configuration and seed.
+
+    Args:
+      configs: one row per configuration, a column per swept axis.
+      config: (R,) the row of ``configs`` of each run.
+      seed: (R,) each run's seed index.
+      metrics: :data:`METRICS` arrays with a leading (R, n_episodes) shape.
+      **constants: columns of one value.
+
+    Returns:
+      The columns of :meth:`GridResult.to_dataframe`.
+    """
+    n_runs, n_episodes = metrics["return"].shape
+    frame = {name: np.full(n_runs * n_episodes, v) for name, v in constants.items()}
+    for name in configs.columns:
+        frame[name] = np.repeat(configs[name].to_numpy()[config], n_episodes)
+    frame["seed"] = np.repeat(seed, n_episodes)
+    frame["episode"] = np.tile(np.arange(n_episodes), n_runs)
+    for name in ("return", "success", "length"):
+        frame[name] = metrics[name].reshape(-1)
+    advised = metrics["advised"]
+    advised = advised.reshape(n_runs * n_episodes, advised.shape[-1])
+    frame["advised"] = advised.sum(axis=1)
+    for i in range(advised.shape[1]):
+        frame[f"advised_T{i}"] = advised[:, i]
+    return pd.DataFrame(frame)

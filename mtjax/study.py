@@ -4,17 +4,21 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import jax
 import numpy as np
+import pandas as pd
 from tqdm.auto import tqdm
 
 from mtjax.checkpoint import Checkpoint, fingerprint
 from mtjax.execute import (
+    Block,
     Progress,
     _train_per_run,
+    block_slices,
     experiment_keys,
-    run_block,
+    run_blocks,
     run_mesh,
     train_shared,
 )
@@ -22,6 +26,7 @@ from mtjax.grid import product, run_keys, stack
 from mtjax.results import GridResult
 from mtjax.rollout import RunParams
 from mtjax.teachers import TeacherProfiles, Teachers
+from mtjax.types import PRNGKey
 from mtjax.validate import check_axes, check_counts, check_run_params, check_teachers
 
 
@@ -69,6 +74,34 @@ def run_grid(
       A :class:`GridResult` with (config, seed, episode[, teacher]) arrays. Results do not
       depend on ``chunk``, ``block``, ``devices`` or on resuming.
     """
+    grid = prepare(
+        base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, chunk, block
+    )
+    store = None
+    if checkpoint is not None:
+        store = Checkpoint(checkpoint, grid.fingerprint, fresh=fresh)
+    blocks: list[Block] = []
+    execute(grid, blocks.append, devices=devices, progress=progress, store=store, on_chunk=on_chunk)
+    return _result(grid.configs, seeds, blocks, _names(teachers))
+
+
+class Prepared(NamedTuple):
+    """A checked grid, stacked, keyed and with its teachers trained: ready to run."""
+
+    configs: pd.DataFrame  # one row per configuration
+    params: RunParams  # leading (R,) axis, configuration-major
+    keys: PRNGKey  # (R,) run keys
+    teachers: Teachers | None  # shared, per-run (leading (R,) axis) or None
+    per_run_teachers: bool
+    block: int  # runs per block
+    chunk: int  # episodes per chunk
+    fingerprint: str  # what a checkpoint of this grid is stamped with
+
+
+def prepare(
+    base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, chunk, block
+) -> Prepared:
+    """Checks every input (before anything compiles), then stacks, keys and trains teachers."""
     axes = dict(axes or {})
     check_axes(axes)
     check_run_params(base)
@@ -87,61 +120,63 @@ def run_grid(
     )
     n_runs = keys.shape[0]
     block = min(block or n_runs, n_runs)
+    key = fingerprint(base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, block)
     chunk = min(chunk or base.n_episodes, base.n_episodes)
-    store = None
-    if checkpoint is not None:
-        key = fingerprint(
-            base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, block
-        )
-        store = Checkpoint(checkpoint, key, fresh=fresh)
-    starts = range(0, n_runs, block)
+    return Prepared(configs, params, keys, trained, per_run_teachers, block, chunk, key)
+
+
+def execute(
+    grid: Prepared,
+    on_block: Callable[[Block], None],
+    *,
+    devices: Sequence[jax.Device] | None = None,
+    progress: bool | None = False,
+    store: Checkpoint | None = None,
+    on_chunk: Callable[[Progress], None] | None = None,
+    skip: Callable[[int], bool] | None = None,
+) -> None:
+    """Runs a prepared grid block by block, with a progress bar over chunks and checkpoints."""
+    n_blocks = len(block_slices(grid.keys.shape[0], grid.block))
+    n_chunks = -(-grid.params.n_episodes // grid.chunk)
+    todo = [b for b in range(n_blocks) if skip is None or not skip(b)]
     bar = tqdm(
-        total=len(starts) * -(-base.n_episodes // chunk),
-        disable=_quiet(progress),
-        desc="episode chunks",
-        unit="chunk",
+        total=len(todo) * n_chunks, disable=_quiet(progress), desc="episode chunks", unit="chunk"
     )
-    mesh = run_mesh(devices)
-    parts, finite = [], []
-    for b, lo in enumerate(starts):
-        sub = lambda tree, sl=slice(lo, lo + block): jax.tree.map(lambda x: x[sl], tree)  # noqa: E731
-        resume = store.load(b) if store is not None else None
-        bar.update(0 if resume is None else -(-resume.next_episode // chunk))
 
-        def tick(p: Progress):
-            bar.update(1)
-            if store is not None:
-                store.save(p)
-            if on_chunk is not None:
-                on_chunk(p)
+    def resume(b: int) -> Progress | None:
+        saved = store.load(b) if store is not None else None
+        bar.update(0 if saved is None else -(-saved.next_episode // grid.chunk))
+        return saved
 
-        state, metrics = run_block(
-            keys[lo : lo + block],
-            sub(params),
-            sub(trained) if per_run_teachers else trained,
-            per_run_teachers=per_run_teachers,
-            chunk=chunk,
-            mesh=mesh,
-            block=b,
-            resume=resume,
-            on_chunk=tick,
-        )
-        parts.append(metrics)
-        finite.append(
-            np.isfinite(state.q).all(axis=(1, 2))
-            & np.isfinite(state.scores.total).all(axis=1)
-            & np.isfinite(metrics.ret).all(axis=1)
-        )
+    def tick(p: Progress) -> None:
+        bar.update(1)
+        if store is not None:
+            store.save(p)
+        if on_chunk is not None:
+            on_chunk(p)
+
+    run_blocks(
+        grid.keys,
+        grid.params,
+        grid.teachers,
+        block=grid.block,
+        on_block=on_block,
+        per_run_teachers=grid.per_run_teachers,
+        skip=skip,
+        resume=resume,
+        chunk=grid.chunk,
+        mesh=run_mesh(devices),
+        on_chunk=tick,
+    )
     bar.close()
-    return _result(configs, seeds, parts, finite, _names(teachers))
 
 
 def _quiet(progress: bool | None) -> bool | None:
     return None if progress is None else not progress
 
 
-def _result(configs, seeds, parts, finite, names) -> GridResult:
-    metrics = jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
+def _result(configs, seeds, blocks: list[Block], names) -> GridResult:
+    metrics = jax.tree.map(lambda *xs: np.concatenate(xs), *(b.metrics for b in blocks))
     shape = (len(configs), seeds)
     arrays = {
         "return": metrics.ret,
@@ -151,7 +186,8 @@ def _result(configs, seeds, parts, finite, names) -> GridResult:
         "scores": metrics.scores,
     }
     arrays = {k: v.reshape(*shape, *v.shape[1:]) for k, v in arrays.items()}
-    return GridResult(configs, arrays, np.concatenate(finite).reshape(shape), names)
+    finite = np.concatenate([b.finite for b in blocks]).reshape(shape)
+    return GridResult(configs, arrays, finite, names)
 
 
 def _names(teachers) -> tuple[str, ...]:
