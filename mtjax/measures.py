@@ -5,6 +5,11 @@ optionally one configuration) and, for comparisons, a ``versus`` group. A group 
 :class:`Stratum` objects, one per configuration. The bootstrap (``scipy.stats.bootstrap``,
 percentile method) resamples runs with replacement within every stratum independently, so each
 resample keeps the design (runs per configuration) of the study.
+
+Every quantity is computed for all resamples at once: a resampled stratum's columns carry a
+leading resample axis, ``(n_resamples, n_runs)`` (``advised``: ``(n_resamples, n_runs,
+n_teachers)``), and the quantities reduce over the run axis. On a group of plain strata they
+return a float.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from mtjax.stats import cohens_d, cramers_v_gof
+from mtjax.stats import cramers_v_gof, pooled_d
 from mtjax.tables import DEFAULT_KEYS, selection_diversity, teacher_columns
 
 CONFIDENCE = 0.95
@@ -31,19 +36,56 @@ class Stratum:
 
     Attributes:
         key: Configuration values (e.g. ``{"rho": 0.6, "omega": 0.6}``).
-        cols: Column name to a (n_runs,) array; ``advised`` is (n_runs, n_teachers).
+        cols: Column name to a (n_runs,) array; ``advised`` is (n_runs, n_teachers). A
+            resampled stratum (:meth:`take` with 2-D indices) has a leading resample axis.
     """
 
     key: dict[str, float]
-    cols: dict[str, np.ndarray]
+    cols: Mapping[str, np.ndarray]
 
     def __len__(self) -> int:
-        return len(self.cols["mean_return"])
+        """Runs of the stratum (the run axis, also of a resampled one)."""
+        return self.cols["mean_return"].shape[-1]
 
     def take(self, idx: np.ndarray) -> Stratum:
-        """The stratum restricted to (resampled) run indices ``idx``."""
-        idx = np.asarray(idx, dtype=np.int64)
-        return Stratum(self.key, {k: v[idx] for k, v in self.cols.items()})
+        """The stratum restricted to run indices ``idx``: (n,), or (n_resamples, n) resamples.
+
+        The columns are gathered when first read, so a quantity pays only for what it reads.
+        """
+        return Stratum(self.key, _Taken(self.cols, np.asarray(idx, dtype=np.int64)))
+
+    def totals(self, name: str = "advised") -> np.ndarray:
+        """Sums over the runs of a (..., n_runs, n_teachers) column: (..., n_teachers)."""
+        if isinstance(self.cols, _Taken):
+            return self.cols.totals(name)
+        return self.cols[name].sum(axis=-2)
+
+
+class _Taken(Mapping):
+    """Columns at run indices ``idx`` (leading axes of ``idx`` first), each gathered once."""
+
+    def __init__(self, cols: Mapping[str, np.ndarray], idx: np.ndarray):
+        self._cols, self._idx, self._taken = cols, idx, {}
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self._taken:
+            v = self._cols[name]
+            # a 2-D column one run-indexed column at a time: 1-D gathers are the fast ones
+            taken = v[self._idx] if v.ndim == 1 else np.stack([c[self._idx] for c in v.T])
+            self._taken[name] = taken if v.ndim == 1 else np.moveaxis(taken, 0, -1)
+        return self._taken[name]
+
+    def totals(self, name: str) -> np.ndarray:
+        """:meth:`Stratum.totals`, one teacher column at a time, without the gathered array."""
+        if name in self._taken:
+            return self._taken[name].sum(axis=-2)
+        return np.stack([c[self._idx].sum(axis=-1) for c in self._cols[name].T], axis=-1)
+
+    def __iter__(self):
+        return iter(self._cols)
+
+    def __len__(self) -> int:
+        return len(self._cols)
 
 
 Group = list[Stratum]
@@ -83,95 +125,128 @@ def select_group(
     return strata
 
 
+def _out(x: np.ndarray | float) -> np.ndarray | float:
+    """A 0-d result as a float; one value per resample as an array."""
+    x = np.asarray(x, dtype=float)
+    return float(x) if x.ndim == 0 else x
+
+
 def _pooled(group: Group, col: str) -> np.ndarray:
-    return np.concatenate([s.cols[col] for s in group]) if group else np.array([])
+    """(..., n_runs of the group): the column of all strata, along the run axis."""
+    return np.concatenate([s.cols[col] for s in group], axis=-1) if group else np.array([])
 
 
-def _mean(group: Group, col: str = "mean_return") -> float:
-    values = _pooled(group, col)
-    return float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
+def _mean(group: Group, col: str = "mean_return") -> np.ndarray | float:
+    """Mean of ``col`` over the group's runs, ignoring NaN; NaN if no value is finite."""
+    if not group:
+        return float("nan")
+    parts = [s.cols[col] for s in group]
+    total = sum(np.nansum(x, axis=-1) for x in parts)
+    count = sum((~np.isnan(x)).sum(axis=-1) for x in parts)
+    finite = np.any([np.isfinite(x).any(axis=-1) for x in parts], axis=0)
+    return _out(np.where(finite, total / count, np.nan))
 
 
 def _counts(group: Group) -> np.ndarray:
-    return np.sum([s.cols["advised"].sum(axis=0) for s in group], axis=0)
+    """(..., n_teachers) advised steps of each teacher, summed over the group's runs."""
+    return np.sum([s.totals("advised") for s in group], axis=0)
 
 
-def _config_means(group: Group, factor: str, other: str) -> dict[float, float]:
+def _config_means(group: Group, factor: str, other: str) -> dict[float, np.ndarray | float]:
     top = max(s.key[other] for s in group)
     return {s.key[factor]: _mean([s]) for s in group if np.isclose(s.key[other], top)}
 
 
-def threshold(group: Group, factor: str, other: str, boundary: float = 0.0) -> float:
+def threshold(group: Group, factor: str, other: str, boundary: float = 0.0) -> np.ndarray | float:
     """Smallest level of ``factor`` from which on the mean return is >= ``boundary``.
 
     The other factor is held at its highest level. ``inf`` if even the highest level fails.
     """
     means = _config_means(group, factor, other)
-    level = float("inf")
-    for value in sorted(means, reverse=True):
-        if means[value] < boundary:
-            break
-        level = value
-    return level
+    levels = sorted(means, reverse=True)
+    if not levels:
+        return float("inf")
+    fails = np.stack([np.asarray(means[v]) < boundary for v in levels], axis=-1)
+    passed = np.cumprod(~fails, axis=-1).sum(axis=-1)  # levels from the top that all pass
+    return _out(np.array([np.inf, *levels])[passed])
 
 
-def eta_sq(group: Group, factor: str) -> float:
+def eta_sq(group: Group, factor: str) -> np.ndarray | float:
     """η² = SS_factor / SS_total of per-run mean return (the type-2 SS of a balanced design)."""
-    y = _pooled(group, "mean_return")
-    levels = np.concatenate([np.full(len(s), s.key[factor]) for s in group])
-    grand = y.mean()
-    ss_total = float(((y - grand) ** 2).sum())
-    ss = sum(y[levels == v].size * (y[levels == v].mean() - grand) ** 2 for v in np.unique(levels))
-    return float(ss / ss_total) if ss_total > 0 else float("nan")
+    if not group:
+        return float("nan")
+    ys = [s.cols["mean_return"] for s in group]
+    sums = [y.sum(axis=-1) for y in ys]
+    n_runs = sum(len(s) for s in group)
+    grand = sum(sums) / n_runs
+    ss_total = sum(((y - grand[..., None]) ** 2).sum(axis=-1) for y in ys)
+    ss = 0.0
+    for level in np.unique([s.key[factor] for s in group]):
+        at = [i for i, s in enumerate(group) if s.key[factor] == level]
+        n = sum(len(group[i]) for i in at)
+        ss = ss + n * (sum(sums[i] for i in at) / n - grand) ** 2
+    return _out(np.where(ss_total > 0, ss / ss_total, np.nan))
 
 
-def share(group: Group, teachers: Sequence[int]) -> float:
+def share(group: Group, teachers: Sequence[int]) -> np.ndarray | float:
     """Advised steps of ``teachers`` over all advised steps, pooled over the group."""
     counts = _counts(group)
-    total = counts.sum()
-    return float(counts[list(teachers)].sum() / total) if total > 0 else float("nan")
+    total = counts.sum(axis=-1)
+    return _out(np.where(total > 0, counts[..., list(teachers)].sum(axis=-1) / total, np.nan))
 
 
-def configs_led(group: Group, teacher: int) -> float:
+def configs_led(group: Group, teacher: int) -> np.ndarray | float:
     """Number of configurations whose largest advised count is ``teacher``'s (ties: lowest)."""
-    led = [np.argmax(c) == teacher for s in group if (c := s.cols["advised"].sum(axis=0)).sum()]
-    return float(sum(led))
+    led = 0.0
+    for s in group:
+        c = s.totals("advised")
+        led = led + ((c.sum(axis=-1) != 0) & (np.argmax(c, axis=-1) == teacher))
+    return _out(led)
 
 
-def _main(fn: Callable[..., float]) -> Callable[..., float]:
+def _main(fn: Callable[..., np.ndarray | float]) -> Callable[..., np.ndarray | float]:
     """A quantity of the main group alone."""
     return lambda groups, context, **kw: fn(groups[0], **kw)
 
 
-def _pearson(groups: list[Group], context: dict, parameter: str) -> float:
+def _pearson(groups: list[Group], context: dict, parameter: str) -> np.ndarray | float:
     counts = _counts(groups[0])
     x = np.asarray(context["profiles"][parameter], dtype=float)
-    if counts.sum() <= 0 or np.ptp(counts) == 0 or x.size != counts.size:
+    if x.size != counts.shape[-1]:
         return float("nan")
-    return float(sps.pearsonr(x, counts / counts.sum())[0])
+    total = counts.sum(axis=-1)
+    defined = (total > 0) & (np.ptp(counts, axis=-1) != 0)
+    shares = counts / total[..., None]
+    r = sps.pearsonr(np.broadcast_to(x, shares.shape), shares, axis=-1).statistic
+    return _out(np.where(defined, r, np.nan))
 
 
-def _d(groups: list[Group], context: dict) -> float:
-    res = cohens_d(_pooled(groups[0], "mean_return"), _pooled(groups[1], "mean_return"))
-    return float("nan") if res is None else float(res["d"])
+def _d(groups: list[Group], context: dict) -> np.ndarray | float:
+    return _out(pooled_d(_pooled(groups[0], "mean_return"), _pooled(groups[1], "mean_return")))
 
 
-def _improvement(groups: list[Group], context: dict) -> float:
-    a, b = _mean(groups[0]), _mean(groups[1])
-    return (a - b) / abs(b) if b != 0 else float("nan")
+def _improvement(groups: list[Group], context: dict) -> np.ndarray | float:
+    a, b = np.asarray(_mean(groups[0])), np.asarray(_mean(groups[1]))
+    return _out(np.where(b != 0, (a - b) / np.abs(b), np.nan))
 
 
-def _cramers_v(group: Group) -> float:
+def _cramers_v(group: Group) -> np.ndarray | float:
     counts = _counts(group)
-    return float(cramers_v_gof(counts)["cramers_v"]) if counts.sum() > 0 else float("nan")
+    v = cramers_v_gof(counts)["cramers_v"]
+    return _out(np.where(counts.sum(axis=-1) > 0, v, np.nan))
 
 
-def _below(group: Group, level: float) -> float:
+def _diversity(group: Group) -> np.ndarray | float:
+    counts = _counts(group)
+    return _out(selection_diversity(counts / counts.sum(axis=-1, keepdims=True)))
+
+
+def _below(group: Group, level: float) -> np.ndarray | float:
     below = [s for s in group if s.key["rho"] < level - 1e-9 or s.key["omega"] < level - 1e-9]
     return _mean(below)
 
 
-QUANTITIES: dict[str, Callable[..., float]] = {
+QUANTITIES: dict[str, Callable[..., np.ndarray | float]] = {
     "mean_return": _main(lambda g: _mean(g, "mean_return")),
     "success_rate": _main(lambda g: _mean(g, "success_rate")),
     "recovery_episodes": _main(lambda g: _mean(g, "recovery_episodes")),
@@ -182,11 +257,13 @@ QUANTITIES: dict[str, Callable[..., float]] = {
     "share": _main(share),
     "configs_led": _main(configs_led),
     "cramers_v": _main(_cramers_v),
-    "diversity": _main(lambda g: selection_diversity(_counts(g) / _counts(g).sum())),
+    "diversity": _main(_diversity),
     "pearson": _pearson,
     "cohens_d": _d,
     "improvement": _improvement,
-    "difference": lambda groups, context: _mean(groups[0]) - _mean(groups[1]),
+    "difference": lambda groups, context: _out(
+        np.asarray(_mean(groups[0])) - np.asarray(_mean(groups[1]))
+    ),
 }
 GROUP_FIELDS = ("quantity", "experiment", "where", "versus")
 
@@ -248,20 +325,22 @@ def measure(
 
 
 def _bootstrap(groups: list[Group], stat, n_resamples: int, seed: int) -> tuple[float, float]:
+    """Percentile CI of ``stat``; all resamples go through ``stat`` at once (``vectorized``)."""
     strata = [s for g in groups for s in g]
     if min(len(s) for s in strata) < 2:
         return np.nan, np.nan
-    sizes = [len(g) for g in groups]
+    cuts = np.cumsum([0, *(len(g) for g in groups)])
 
-    def statistic(*idx):
+    def statistic(*idx, axis=-1):
+        # idx: one (n_resamples, n_runs) array of resampled run indices per stratum
         taken = [s.take(i) for s, i in zip(strata, idx, strict=True)]
-        cuts = np.cumsum([0, *sizes])
-        return stat([taken[a:b] for a, b in zip(cuts[:-1], cuts[1:], strict=True)])
+        value = stat([taken[a:b] for a, b in zip(cuts[:-1], cuts[1:], strict=True)])
+        return np.broadcast_to(np.asarray(value, dtype=float), idx[0].shape[:-1])
 
     res = sps.bootstrap(
         [np.arange(len(s)) for s in strata],
         statistic,
-        vectorized=False,
+        vectorized=True,
         paired=False,
         n_resamples=n_resamples,
         confidence_level=CONFIDENCE,

@@ -150,16 +150,11 @@ def cohens_d(a: np.ndarray, b: np.ndarray) -> dict | None:
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if a.size < 2 or b.size < 2:
         return None
-    pooled = np.sqrt(
-        ((a.size - 1) * a.var(ddof=1) + (b.size - 1) * b.var(ddof=1)) / (a.size + b.size - 2)
-    )
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
         t, p = sps.ttest_ind(a, b, equal_var=False)
-    diff = a.mean() - b.mean()
-    d = diff / pooled if pooled > 0 else np.nan
     return {
-        "d": d,
+        "d": pooled_d(a, b),
         "t": t,
         "p": p,
         "n1": a.size,
@@ -167,6 +162,29 @@ def cohens_d(a: np.ndarray, b: np.ndarray) -> dict | None:
         "mean1": a.mean(),
         "mean2": b.mean(),
     }
+
+
+def pooled_d(a: np.ndarray, b: np.ndarray) -> np.ndarray | float:
+    """Cohen's d of ``a`` against ``b`` with the pooled SD, along the last axis.
+
+    Args:
+        a: (..., n1) samples, e.g. one row per bootstrap resample.
+        b: (..., n2) samples, broadcast against ``a``'s leading axes.
+
+    Returns:
+        ``(mean(a) - mean(b)) / pooled SD`` per leading index (a float for 1-D samples); NaN
+        where the pooled SD is not positive or a sample has fewer than two values.
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    n1, n2 = a.shape[-1], b.shape[-1]
+    if n1 < 2 or n2 < 2:
+        return float("nan")
+    with np.errstate(all="ignore"):
+        pooled = np.sqrt(
+            ((n1 - 1) * a.var(axis=-1, ddof=1) + (n2 - 1) * b.var(axis=-1, ddof=1)) / (n1 + n2 - 2)
+        )
+        d = np.where(pooled > 0, (a.mean(axis=-1) - b.mean(axis=-1)) / pooled, np.nan)
+    return float(d) if d.ndim == 0 else d
 
 
 def best_vs_baseline(exp: pd.DataFrame, baseline: np.ndarray, keys: Sequence[str]) -> dict | None:
@@ -193,15 +211,17 @@ def cramers_v_gof(counts: np.ndarray) -> dict:
     """χ² goodness of fit of counts against uniform, with Cramér's V = sqrt(χ² / (N (k − 1))).
 
     Args:
-        counts: Non-negative counts of ``k >= 2`` categories with a positive total ``N``.
+        counts: Non-negative counts of ``k >= 2`` categories with a positive total ``N``; a
+            (..., k) array gives one test per leading index (e.g. per bootstrap resample).
 
     Returns:
         ``{"chi2", "p", "dof", "cramers_v"}``: V is 0 for uniform counts, 1 for a single category.
     """
     counts = np.asarray(counts, dtype=float)
-    chi2, p = sps.chisquare(counts)
-    v = np.sqrt(chi2 / (counts.sum() * (counts.size - 1)))
-    return {"chi2": chi2, "p": p, "dof": counts.size - 1, "cramers_v": v}
+    k = counts.shape[-1]
+    chi2, p = sps.chisquare(counts, axis=-1)
+    v = np.sqrt(chi2 / (counts.sum(axis=-1) * (k - 1)))
+    return {"chi2": chi2, "p": p, "dof": k - 1, "cramers_v": v}
 
 
 def contingency(table: np.ndarray) -> dict | None:

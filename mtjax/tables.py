@@ -146,20 +146,25 @@ def _add_shares(frame: pd.DataFrame) -> pd.DataFrame:
     return frame.join(shares)
 
 
-def selection_diversity(shares: np.ndarray) -> float:
+def selection_diversity(shares: np.ndarray) -> float | np.ndarray:
     """Normalised Shannon entropy of teacher shares: 0 one teacher only, 1 uniform.
 
     Args:
-        shares: Shares of the ``k`` teachers (summing to 1), possibly NaN.
+        shares: Shares of the ``k`` teachers (summing to 1), possibly NaN; a (..., k) array
+            gives one value per leading index.
 
     Returns:
-        ``H(shares) / log k``, NaN if the shares are undefined or ``k < 2``.
+        ``H(shares) / log k`` (a float for 1-D shares), NaN where the shares are undefined or
+        ``k < 2``.
     """
     p = np.asarray(shares, dtype=float)
-    if p.size < 2 or not np.isfinite(p).all():
-        return float("nan")
-    nz = p[p > 0]
-    return float(-(nz * np.log(nz)).sum() / np.log(p.size))
+    k = p.shape[-1] if p.ndim else 0
+    if k < 2:
+        return float("nan") if p.ndim <= 1 else np.full(p.shape[:-1], np.nan)
+    positive = p > 0
+    terms = np.where(positive, p * np.log(np.where(positive, p, 1.0)), 0.0)
+    h = np.where(np.isfinite(p).all(axis=-1), -terms.sum(axis=-1) / np.log(k), np.nan)
+    return float(h) if h.ndim == 0 else h
 
 
 def summary_table(runs: pd.DataFrame, keys: Sequence[str] = DEFAULT_KEYS) -> pd.DataFrame:

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats as sps
 
 from mtjax import consistency as cs
 from mtjax.audit import (
@@ -20,8 +22,18 @@ from mtjax.audit import (
     verdict,
 )
 from mtjax.consistency_report import episodes_of, pair_rows
-from mtjax.measures import QUANTITIES, Measured, eta_sq, measure, select_group, threshold
-from mtjax.stats import anova
+from mtjax.measures import (
+    GROUP_FIELDS,
+    QUANTITIES,
+    Measured,
+    eta_sq,
+    groups_of,
+    measure,
+    select_group,
+    threshold,
+)
+from mtjax.stats import anova, cohens_d, cramers_v_gof
+from mtjax.tables import selection_diversity
 
 LEVELS = (0.2, 0.4, 0.6, 0.8, 1.0)
 SETUP, CLAIMS = load_claims()
@@ -174,6 +186,158 @@ def test_bootstrap_is_seeded_and_missing_runs_are_flagged():
     assert measure(runs, spec, seed=3) == measure(runs, spec, seed=3)
     missing = measure(runs, {"quantity": "mean_return", "experiment": "nope"})
     assert missing.why_missing and np.isnan(missing.value)
+
+
+# --- the vectorised bootstrap against a plain per-resample loop -----------------------------
+
+
+def _reference(quantity: str, groups: list, context: dict, **kw) -> float:
+    """Each quantity on one resample, written plainly on pooled 1-D arrays (no resample axis)."""
+
+    def pooled(group, col="mean_return"):
+        return np.concatenate([s.cols[col] for s in group]) if group else np.array([])
+
+    def mean(group, col="mean_return"):
+        v = pooled(group, col)
+        return float(np.nanmean(v)) if np.isfinite(v).any() else np.nan
+
+    def counts(group):
+        return np.sum([s.cols["advised"].sum(axis=0) for s in group], axis=0)
+
+    def eta(group, factor):
+        y = pooled(group)
+        levels = np.concatenate([np.full(len(s), s.key[factor]) for s in group])
+        ss_total = ((y - y.mean()) ** 2).sum()
+        ss = sum((levels == v).sum() * (y[levels == v].mean() - y.mean()) ** 2 for v in set(levels))
+        return ss / ss_total if ss_total > 0 else np.nan
+
+    g = groups[0]
+    if quantity in ("mean_return", "success_rate", "recovery_episodes"):
+        return mean(g, quantity)
+    if quantity == "below_threshold_return":
+        lv = kw["level"] - 1e-9
+        return mean([s for s in g if s.key["rho"] < lv or s.key["omega"] < lv])
+    if quantity == "threshold":
+        top = max(s.key[kw["other"]] for s in g)
+        means = {s.key[kw["factor"]]: mean([s]) for s in g if np.isclose(s.key[kw["other"]], top)}
+        level = np.inf
+        for value in sorted(means, reverse=True):
+            if means[value] < kw["boundary"]:
+                break
+            level = value
+        return level
+    if quantity == "eta_sq":
+        return eta(g, kw["factor"])
+    if quantity == "eta_sq_difference":
+        return eta(g, kw["factor"]) - eta(g, kw["other"])
+    c = counts(g) if quantity in ("share", "cramers_v", "diversity", "pearson") else None
+    if quantity == "share":
+        return c[kw["teachers"]].sum() / c.sum() if c.sum() > 0 else np.nan
+    if quantity == "configs_led":
+        led = [np.argmax(t) == kw["teacher"] for s in g if (t := s.cols["advised"].sum(0)).sum()]
+        return float(sum(led))
+    if quantity == "cramers_v":
+        return cramers_v_gof(c)["cramers_v"] if c.sum() > 0 else np.nan
+    if quantity == "diversity":
+        return selection_diversity(c / c.sum())
+    if quantity == "pearson":
+        x = np.asarray(context["profiles"][kw["parameter"]], dtype=float)
+        if c.sum() <= 0 or np.ptp(c) == 0:
+            return np.nan
+        return sps.pearsonr(x, c / c.sum())[0]
+    if quantity == "cohens_d":
+        return cohens_d(pooled(g), pooled(groups[1]))["d"]
+    a, b = mean(g), mean(groups[1])
+    if quantity == "improvement":
+        return (a - b) / abs(b) if b != 0 else np.nan
+    assert quantity == "difference"
+    return a - b
+
+
+def _reference_ci(runs, spec, context, n_resamples, seed):
+    """The CI by scipy's bootstrap calling :func:`_reference` once per resample."""
+    groups = groups_of(runs, spec)
+    kw = {k: v for k, v in spec.items() if k not in GROUP_FIELDS}
+    strata = [s for g in groups for s in g]
+    cuts = np.cumsum([0, *map(len, groups)])
+
+    def statistic(*idx):
+        taken = [s.take(i) for s, i in zip(strata, idx, strict=True)]
+        parts = [taken[a:b] for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+        return _reference(spec["quantity"], parts, context, **kw)
+
+    res = sps.bootstrap(
+        [np.arange(len(s)) for s in strata],
+        statistic,
+        vectorized=False,
+        n_resamples=n_resamples,
+        method="percentile",
+        random_state=np.random.default_rng(seed),
+    )
+    value = _reference(spec["quantity"], groups, context, **kw)
+    return value, res.confidence_interval.low, res.confidence_interval.high
+
+
+def edge_runs() -> pd.DataFrame:
+    """:func:`fake_runs` with missing recoveries, a configuration without advice and ties."""
+    runs = fake_runs(seeds=3, seed=5)
+    drift = runs["experiment"] == "drift"
+    for level in (0.6, 1.0):  # one run of the claims' configurations recovers never
+        at = runs.index[drift & (runs["rho"] == level) & (runs["omega"] == level)]
+        runs.loc[at[0], "recovery_episodes"] = np.nan
+    advised = [f"advised_T{i}" for i in range(5)]
+    bias = runs["experiment"] == "bias"
+    runs.loc[bias & (runs["rho"] == 0.4) & (runs["omega"] == 0.4), advised] = 0
+    tie = bias & (runs["rho"] == 0.6) & (runs["omega"] == 0.2)
+    runs.loc[tie, advised] = [7, 0, 0, 0, 7]
+    return runs
+
+
+EXTRA_SPECS = [  # boundaries near a configuration's mean: some resamples fail, some reach inf
+    {"quantity": "threshold", "experiment": "drift", "factor": "rho", "other": "omega",
+     "boundary": 3.9},
+    {"quantity": "threshold", "experiment": "drift", "factor": "rho", "other": "omega",
+     "boundary": 100.0},
+    {"quantity": "configs_led", "experiment": "bias", "teacher": 0},
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("spec", [c.measure for c in CLAIMS] + EXTRA_SPECS)
+def test_vectorised_bootstrap_equals_the_per_resample_loop(spec):
+    runs, context = edge_runs(), {"profiles": {"goal": [100, 10, 10, 10, 5]}}
+    got = measure(runs, spec, context, n_resamples=99, seed=4)
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        want = _reference_ci(runs, spec, context, n_resamples=99, seed=4)
+    assert type(got.value) is float
+    np.testing.assert_allclose(
+        [got.value, got.low, got.high], want, rtol=1e-9, atol=1e-12, equal_nan=True
+    )
+
+
+def _take(groups: list, idx: list) -> list:
+    return [
+        [s.take(i) for s, i in zip(g, ix, strict=True)] for g, ix in zip(groups, idx, strict=True)
+    ]
+
+
+def test_every_quantity_takes_a_resample_axis():
+    """Stacked resamples give, row by row, what each resample gives alone."""
+    runs, context = edge_runs(), {"profiles": {"goal": [100, 10, 10, 10, 5]}}
+    rng = np.random.default_rng(1)
+    for spec in [c.measure for c in CLAIMS] + EXTRA_SPECS:
+        groups = groups_of(runs, spec)
+        fn = QUANTITIES[spec["quantity"]]
+        kw = {k: v for k, v in spec.items() if k not in GROUP_FIELDS}
+        idx = [[rng.integers(0, len(s), (6, len(s))) for s in g] for g in groups]
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")
+            rows = fn(_take(groups, idx), context, **kw)
+            for b in range(6):
+                alone = fn(_take(groups, [[i[b] for i in ix] for ix in idx]), context, **kw)
+                assert type(alone) is float
+                np.testing.assert_allclose(rows[b], alone, rtol=1e-12, equal_nan=True)
+        assert rows.shape == (6,)
 
 
 # --- internal consistency --------------------------------------------------------------------
