@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
+from mtjax import prng
 from mtjax.rollout import RunParams
 from mtjax.types import Array, PRNGKey, replace
 
@@ -106,5 +107,32 @@ def run_key(root: PRNGKey, params: RunParams, seed_index: Array) -> PRNGKey:
 
 
 def run_keys(root: PRNGKey, params: RunParams, seed_index: np.ndarray) -> PRNGKey:
-    """Keys of a stack of runs (leading run axis) under the experiment's root key."""
-    return jax.jit(jax.vmap(run_key, in_axes=(None, 0, 0)))(root, params, seed_index)
+    """Keys of a stack of runs (leading run axis) under the experiment's root key.
+
+    Equal to ``jax.vmap(run_key, in_axes=(None, 0, 0))``, computed with NumPy on the host for a
+    threefry root: the chain of some forty fold-ins took XLA seconds to compile for every grid
+    shape, and takes NumPy milliseconds.
+    """
+    if str(jax.random.key_impl(root)) != "threefry2x32":
+        return jax.jit(jax.vmap(run_key, in_axes=(None, 0, 0)))(root, params, seed_index)
+    n_runs = len(seed_index)
+    key = np.broadcast_to(np.asarray(jax.random.key_data(root)), (n_runs, 2))
+    with np.errstate(over="ignore"):
+        for leaf in jax.tree.leaves(params):
+            for bits in _host_bits(np.asarray(leaf), n_runs).T:
+                key = _host_fold_in(key, bits)
+        key = _host_fold_in(key, np.asarray(seed_index).astype(np.uint32))
+    return jax.random.wrap_key_data(key, impl=jax.random.key_impl(root))
+
+
+def _host_bits(leaf: np.ndarray, n_runs: int) -> np.ndarray:
+    """(n_runs, size) uint32: each run's leaf values as :func:`_leaf_bits` sees them."""
+    flat = np.broadcast_to(leaf, (n_runs, *leaf.shape[1:])).reshape(n_runs, -1)
+    if np.issubdtype(flat.dtype, np.floating):
+        return flat.astype(np.float32).view(np.uint32)
+    return flat.astype(np.uint32)
+
+
+def _host_fold_in(key: np.ndarray, data: np.ndarray) -> np.ndarray:
+    x0, x1 = prng.threefry2x32(key, np.zeros_like(data), data)
+    return np.stack([x0, x1], axis=-1)
