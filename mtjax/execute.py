@@ -336,6 +336,8 @@ def run_block(
             mesh=mesh,
             stretch=stretch,
         )
+        if mesh is not None:  # zero-size leaves (no teachers) come back unsharded: recompiles
+            state = jax.device_put(state, runs)
         parts.append(unplace(jax.device_get(metrics)))
         first += take
         if on_chunk is not None:
