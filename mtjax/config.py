@@ -105,6 +105,7 @@ class RunsConf:
     block: int | None = None
     checkpoint: bool = True
     fresh: bool = False
+    compile_cache: str | None = "~/.cache/mtjax/xla"
 
 
 @dataclass

@@ -21,7 +21,7 @@ from mtjax.errors import ConfigError
 log = logging.getLogger(__name__)
 
 # Keys that change neither what a study computes nor its results.
-IGNORED = ("runs.fresh", "runs.chunk", "debug", "report")
+IGNORED = ("runs.fresh", "runs.chunk", "runs.compile_cache", "debug", "report")
 FINISHED = "meta.json"
 
 

@@ -18,6 +18,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from mtjax import rundir
+from mtjax.compile_cache import use_compile_cache
 from mtjax.config import build_experiments, register_schema
 from mtjax.devices import use_cpu_cores
 from mtjax.pipeline import Study, run_study
@@ -81,6 +82,7 @@ register_schema()
 def main(cfg: DictConfig) -> None:
     """The Hydra entry point: one job of a run or multirun."""
     use_cpu_cores()
+    use_compile_cache(cfg.runs.compile_cache)
     hc = HydraConfig.get()
     try:
         study = run(cfg, hc.runtime.output_dir, list(hc.overrides.task))

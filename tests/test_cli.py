@@ -246,6 +246,27 @@ def test_cli_refuses_a_bad_value_in_one_line(tmp_path):
 
 
 @pytest.mark.e2e
+def test_the_compile_cache_is_filled_then_read_and_changes_no_result(tmp_path):
+    cache = tmp_path / "cache"
+    args = ["+exp=baseline", *TINY, "report.figures=false"]
+    first = cli(
+        *args, f"runs.compile_cache={cache}", f"hydra.run.dir={tmp_path / 'a'}", cwd=tmp_path
+    )
+    assert first.returncode == 0, first.stderr[-3000:]
+    entries = {p: p.stat().st_mtime_ns for p in cache.rglob("*") if p.is_file()}
+    assert entries  # the step loop compiles for longer than the threshold
+    again = cli(
+        *args, f"runs.compile_cache={cache}", f"hydra.run.dir={tmp_path / 'b'}", cwd=tmp_path
+    )
+    off = cli(*args, "runs.compile_cache=null", f"hydra.run.dir={tmp_path / 'c'}", cwd=tmp_path)
+    assert again.returncode == 0 and off.returncode == 0, again.stderr[-3000:] + off.stderr
+    assert {p: p.stat().st_mtime_ns for p in cache.rglob("*") if p.is_file()} == entries  # hits
+    want = pd.read_parquet(tmp_path / "a" / "episodes.parquet")
+    for run in ("b", "c"):
+        pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / run / "episodes.parquet"), want)
+
+
+@pytest.mark.e2e
 def test_multirun_writes_one_result_set_per_drift_interval(tmp_path):
     sweep_dir = tmp_path / "multi"
     args = ["-m", "+exp=drift", "env.drift_interval=5,10", *TINY, "report.figures=false"]

@@ -5,3 +5,4 @@ chunk: 100         # episodes per compiled call (progress bar step); null: all a
 block: null        # runs per compiled call; null: all (set it to bound memory)
 checkpoint: true   # save progress after every chunk in <run dir>/checkpoint; a rerun resumes
 fresh: false       # true: discard a checkpoint or finished study in the run dir, start afresh
+compile_cache: ~/.cache/mtjax/xla  # JAX's disk cache of compiled programs; null: off

@@ -1,0 +1,35 @@
+"""JAX's persistent compilation cache, on by default for the command line.
+
+A study's programs take seconds to compile and are the same from one invocation to the next
+(the grid's values are traced, not baked in), so JAX's own disk cache lets a rerun, another seed,
+another ``advice.rho`` list of the same length or another job of a multirun load them instead.
+The cache holds compiled code only; results are the same with or without it.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import jax
+
+ENV = "JAX_COMPILATION_CACHE_DIR"
+MIN_COMPILE_S = 0.5  # programs that compile faster than this are not worth a file
+
+
+def use_compile_cache(directory: str | None) -> Path | None:
+    """Stores and looks up compiled programs in ``directory`` (``~`` expanded).
+
+    Args:
+      directory: the cache directory; None or empty turns the cache off. The environment
+        variable ``JAX_COMPILATION_CACHE_DIR``, when set, wins.
+
+    Returns:
+      The directory in use, or None when off or chosen through the environment.
+    """
+    if os.environ.get(ENV) or not directory:
+        return None
+    path = Path(directory).expanduser()
+    jax.config.update("jax_compilation_cache_dir", str(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_S)
+    return path
