@@ -15,10 +15,10 @@ from collections.abc import Collection, Mapping, Sequence
 import numpy as np
 import pandas as pd
 import statsmodels.formula.api as smf
+from scipy import optimize, special
 from scipy import stats as sps
 from scipy.stats.contingency import association
 from statsmodels.stats.anova import anova_lm
-from statsmodels.stats.multicomp import pairwise_tukeyhsd
 
 from mtjax.tables import DEFAULT_KEYS, NO_DRIFT, config_labels, teacher_columns
 
@@ -103,7 +103,15 @@ def anova(exp: pd.DataFrame) -> dict | None:
 
 
 def tukey(exp: pd.DataFrame, alpha: float = 0.05) -> list[dict] | None:
-    """Tukey HSD of ``mean_return`` across the configurations of one experiment.
+    """Tukey HSD (Tukey-Kramer) of ``mean_return`` across the configurations of one experiment.
+
+    The same test as statsmodels' ``pairwise_tukeyhsd``: pooled within-configuration variance
+    with ``N - k`` degrees of freedom, pair standard errors ``sqrt(var (1/n_i + 1/n_j) / 2)``,
+    ``p_adj = 1 - F(|meandiff| / se)`` and bounds ``meandiff ± q_crit se`` with
+    ``F(q_crit) = 1 - alpha``, ``F`` the studentized range CDF of ``k`` means. ``F`` is
+    evaluated by :func:`studentized_range_cdf` (fixed Gauss-Legendre rules, all pairs at once)
+    instead of scipy's adaptive integration one pair at a time, which statsmodels uses: p
+    values and bounds agree with statsmodels' to about 1e-12 (tested to 1e-10).
 
     Args:
         exp: Runs of one experiment with a ``config`` label column.
@@ -111,29 +119,122 @@ def tukey(exp: pd.DataFrame, alpha: float = 0.05) -> list[dict] | None:
 
     Returns:
         One record ``{group1, group2, meandiff, p_adj, lower, upper, reject}`` per pair of
-        configurations with two or more runs each; ``None`` with fewer than two such.
+        configurations with two or more runs each (configurations in sorted order, pairs
+        ``group1 < group2``, ``meandiff = mean(group2) - mean(group1)``); ``None`` with fewer
+        than two such.
     """
     sizes = exp["config"].value_counts()
     data = exp[exp["config"].isin(sizes.index[sizes >= 2])]
     if data["config"].nunique() < 2:
         return None
-    with warnings.catch_warnings(), np.errstate(all="ignore"):
-        warnings.simplefilter("ignore")
-        res = pairwise_tukeyhsd(data["mean_return"].to_numpy(float), data["config"].to_numpy())
-    groups = res.groupsunique
-    pairs = zip(*np.triu_indices(len(groups), 1), strict=True)
+    y = data["mean_return"].to_numpy(float)
+    groups, label = np.unique(data["config"].to_numpy(), return_inverse=True)
+    k, nobs = len(groups), np.bincount(label)
+    means = np.bincount(label, weights=y) / nobs
+    df = int((nobs - 1).sum())
+    i, j = np.triu_indices(k, 1)
+    with np.errstate(all="ignore"):
+        var = np.var(y - means[label], ddof=k)
+        meandiff = means[j] - means[i]
+        se = np.sqrt(var * ((1.0 / nobs[j] + 1.0 / nobs[i]) / 2.0))
+        q = np.abs(meandiff) / se
+    q_crit = studentized_range_ppf(1 - alpha, k, df)
+    p_adj = studentized_range_sf(q, k, df)
+    half = se * q_crit
     return [
         {
-            "group1": groups[i],
-            "group2": groups[j],
-            "meandiff": res.meandiffs[n],
-            "p_adj": res.pvalues[n],
-            "lower": res.confint[n, 0],
-            "upper": res.confint[n, 1],
-            "reject": bool(res.reject[n]),
+            "group1": groups[a],
+            "group2": groups[b],
+            "meandiff": meandiff[n],
+            "p_adj": p_adj[n],
+            "lower": meandiff[n] - half[n],
+            "upper": meandiff[n] + half[n],
+            "reject": bool(q[n] > q_crit),
         }
-        for n, (i, j) in enumerate(pairs)
+        for n, (a, b) in enumerate(zip(i, j, strict=True))
     ]
+
+
+def _legendre(a: float, b: float, panels: int, nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes and weights of a composite Gauss-Legendre rule on [a, b]."""
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    edges = np.linspace(a, b, panels + 1)
+    half, mid = np.diff(edges)[:, None] / 2, (edges[:-1] + edges[1:])[:, None] / 2
+    return (mid + half * x).ravel(), (half * w).ravel()
+
+
+Z_RULE = _legendre(-8.5, 8.5, 34, 10)  # the minimum of the k means, in SDs
+S_TAIL = 40.0  # the scale rule ends where its density is e^-40 of its mode
+
+
+def _scale_rule(df: float) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes and probability weights for S = sqrt(χ²_df / df), as a rule in t = log S.
+
+    The density of t is proportional to ``exp(df (t - e^(2t) / 2))``; the rule covers the
+    interval where that is within e^-40 of its mode (t = 0), panels about one SD wide.
+    """
+    log_rel = lambda t: df * (t - np.expm1(2 * t) / 2) + S_TAIL  # noqa: E731
+    lo = optimize.brentq(log_rel, -S_TAIL / df - 1.0, 0.0, xtol=1e-12)
+    hi = optimize.brentq(log_rel, 0.0, np.sqrt(S_TAIL / df) + 1e-3, xtol=1e-12)
+    panels = int(np.clip(np.ceil((hi - lo) * np.sqrt(2 * df)), 1, 400))
+    t, w = _legendre(lo, hi, panels, 8)
+    w = w * np.exp(df * (t - np.expm1(2 * t) / 2))
+    return np.exp(t), w / w.sum()
+
+
+def studentized_range_cdf(q: np.ndarray, k: int, df: float) -> np.ndarray:
+    """CDF of the studentized range of ``k`` normal means with ``df`` error degrees of freedom.
+
+    ``F(q) = E[W(q S)]`` with ``S = sqrt(χ²_df / df)`` and ``W(w) = k ∫ φ(z) (Φ(z + w) −
+    Φ(z))^(k−1) dz`` the CDF of the range of ``k`` standard normals (z: their minimum). Both
+    integrals use fixed composite Gauss-Legendre rules, z on [−8.5, 8.5] (34 panels of 10
+    nodes) and log S (:func:`_scale_rule`), for all ``q`` at once. Against
+    ``scipy.stats.studentized_range.cdf`` (adaptive ``nquad``, tolerance 1e-11) the difference
+    stayed below 2e-12 for 2 ≤ k ≤ 30, k ≤ df ≤ 2000, q ≤ 9; rules twice as fine moved the
+    result by less than 2e-13 there.
+
+    Args:
+        q: Values of the statistic (>= 0), any shape.
+        k: Number of means (>= 2).
+        df: Error degrees of freedom (> 0).
+
+    Returns:
+        ``F(q)`` clipped to [0, 1], NaN where ``q`` is NaN.
+    """
+    q = np.asarray(q, dtype=float)
+    s, ws = _scale_rule(float(df))
+    z, wz = Z_RULE
+    phi = np.exp(-z * z / 2) / np.sqrt(2 * np.pi) * wz
+    flat = q.ravel()
+    out = np.empty(flat.shape)
+    for start in range(0, flat.size, 16):  # 16 q at a time: (16, n_s, n_z) arrays
+        w = flat[start : start + 16, None, None] * s[None, :, None]
+        d = special.ndtr(z + w) - special.ndtr(z)
+        out[start : start + 16] = (k * (np.power(d, k - 1) @ phi)) @ ws
+    out = np.where(np.isinf(flat), 1.0, out)
+    return np.clip(out, 0.0, 1.0).reshape(q.shape)
+
+
+def studentized_range_sf(q: np.ndarray, k: int, df: float) -> np.ndarray:
+    """``1 − F(q)`` of :func:`studentized_range_cdf`, as scipy's ``studentized_range.sf``.
+
+    Where the Bonferroni bound ``k (k − 1) P(|t_df| > q / √2)`` on the survival function is
+    below 1e-17, ``1 − F`` rounds to 0 in double precision and is set to 0 without integrating.
+    """
+    q = np.asarray(q, dtype=float)
+    bound = k * (k - 1) * sps.t.sf(q / np.sqrt(2.0), df)
+    need = ~(bound < 1e-17) & np.isfinite(q)
+    out = np.where(np.isnan(q), np.nan, 0.0)
+    out[need] = 1.0 - studentized_range_cdf(q[need], k, df)
+    return out
+
+
+def studentized_range_ppf(p: float, k: int, df: float) -> float:
+    """The ``q`` with ``F(q) = p`` (Brent's method, xtol 1e-14 as scipy's generic ``ppf``)."""
+    # F(q) >= 1 - k (k - 1) P(|t| > q / √2): this q has F >= p, so it brackets the root
+    right = np.sqrt(2.0) * sps.t.isf((1 - p) / (k * (k - 1)), df) + 1.0
+    f = lambda x: float(studentized_range_cdf(np.array([x]), k, df)[0]) - p  # noqa: E731
+    return optimize.brentq(f, 0.0, right, xtol=1e-14)
 
 
 def cohens_d(a: np.ndarray, b: np.ndarray) -> dict | None:

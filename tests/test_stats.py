@@ -1,13 +1,26 @@
 """Study statistics on hand-built run tables whose answers follow from their construction."""
 
 import json
+import warnings
 
 import numpy as np
 import pandas as pd
 import pytest
 from scipy import stats as sps
+from statsmodels.stats.multicomp import pairwise_tukeyhsd
 
-from mtjax.stats import cohens_d, contingency, cramers_v_gof, jsonable, pearson, study_stats
+from mtjax.stats import (
+    cohens_d,
+    contingency,
+    cramers_v_gof,
+    jsonable,
+    pearson,
+    studentized_range_cdf,
+    studentized_range_ppf,
+    studentized_range_sf,
+    study_stats,
+    tukey,
+)
 
 OFFSETS = np.array([-0.3, -0.1, 0.1, 0.3])  # the same per-seed noise in every cell
 
@@ -74,6 +87,55 @@ def test_tukey_rejects_omega_pairs_only(result):
         assert rec["reject"] == omega_differs
         assert abs(rec["meandiff"]) == pytest.approx(10.0 if omega_differs else 0.0, abs=1e-9)
         assert rec["lower"] <= rec["meandiff"] <= rec["upper"]
+
+
+def _tukey_data(sizes, means, sds, seed=0) -> pd.DataFrame:
+    rng = np.random.default_rng(seed)
+    frames = [
+        pd.DataFrame({"config": f"c{g:02d}", "mean_return": rng.normal(m, sd, n)})
+        for g, (n, m, sd) in enumerate(zip(sizes, means, sds, strict=True))
+    ]
+    return pd.concat(frames, ignore_index=True).sample(frac=1.0, random_state=seed)
+
+
+@pytest.mark.parametrize(
+    "sizes, means, sds",
+    [
+        ((3, 5, 8, 4, 6, 5), (0.0, 0.0, 0.6, 1.5, 9.0, 0.3), (1.0, 0.5, 1.5, 1.0, 0.8, 1.2)),
+        ((4, 4), (0.0, 1.0), (1.0, 1.0)),
+        ((10,) * 9, np.linspace(0.0, 2.0, 9), (1.0,) * 9),
+    ],
+)
+def test_tukey_matches_statsmodels(sizes, means, sds):
+    exp = _tukey_data(sizes, means, sds)
+    got = tukey(exp)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = pairwise_tukeyhsd(exp["mean_return"].to_numpy(), exp["config"].to_numpy())
+    assert len(got) == len(ref.meandiffs) == len(sizes) * (len(sizes) - 1) // 2
+    pairs = list(zip(*np.triu_indices(len(sizes), 1), strict=True))
+    assert [(r["group1"], r["group2"]) for r in got] == [
+        (ref.groupsunique[i], ref.groupsunique[j]) for i, j in pairs
+    ]
+    field = {k: np.array([r[k] for r in got]) for k in ("meandiff", "p_adj", "lower", "upper")}
+    np.testing.assert_allclose(field["meandiff"], ref.meandiffs, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(field["p_adj"], ref.pvalues, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(field["lower"], ref.confint[:, 0], rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(field["upper"], ref.confint[:, 1], rtol=1e-10, atol=1e-10)
+    assert [r["reject"] for r in got] == list(ref.reject)
+
+
+def test_studentized_range_matches_scipy():
+    q = np.array([0.0, 1.0, 4.0, 6.0])
+    for k, df in ((3, 6), (25, 1225)):
+        want = sps.studentized_range.cdf(q, k, df)
+        np.testing.assert_allclose(studentized_range_cdf(q, k, df), want, rtol=0, atol=1e-11)
+    crit = studentized_range_ppf(0.95, 25, 1225)
+    assert crit == pytest.approx(sps.studentized_range.ppf(0.95, 25, 1225), rel=1e-11)
+    # far out the survival function is 0 (skipped), NaN stays NaN, 0 gives 1
+    far = studentized_range_sf(np.array([40.0, np.nan, 0.0, np.inf]), 25, 1225)
+    assert far[0] == 0.0 and np.isnan(far[1]) and far[2] == pytest.approx(1.0) and far[3] == 0
+    assert sps.studentized_range.sf(40.0, 25, 1225) < 1e-11
 
 
 def test_cohens_d_by_hand():
