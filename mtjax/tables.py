@@ -81,16 +81,20 @@ def recovery_episodes(success: np.ndarray, drift_interval: int | None) -> float:
     """
     if drift_interval is None or not np.isfinite(drift_interval) or drift_interval <= 0:
         return float("nan")
-    tau = int(drift_interval)
-    success = np.asarray(success, dtype=bool)
-    events = range(tau, len(success), tau)
-    recoveries = [_first_true(success[d : d + tau], default=tau) for d in events]
-    return float(np.mean(recoveries)) if recoveries else float("nan")
+    return float(_recoveries(np.asarray(success, dtype=bool)[None, :], int(drift_interval))[0])
 
 
-def _first_true(flags: np.ndarray, default: int) -> int:
-    hits = np.flatnonzero(flags)
-    return int(hits[0]) if hits.size else default
+def _recoveries(success: np.ndarray, tau: int) -> np.ndarray:
+    """:func:`recovery_episodes` of each row of a (n_runs, n_episodes) success matrix."""
+    n_runs, length = success.shape
+    n_events = len(range(tau, length, tau))
+    if n_events == 0:
+        return np.full(n_runs, np.nan)
+    phases = np.zeros((n_runs, (n_events + 1) * tau), dtype=bool)  # the last one maybe cut short
+    phases[:, :length] = success
+    phases = phases[:, tau:].reshape(n_runs, n_events, tau)
+    first = np.where(phases.any(axis=-1), phases.argmax(axis=-1), tau)  # censored at tau
+    return first.mean(axis=-1)
 
 
 def run_table(
@@ -113,9 +117,12 @@ def run_table(
         ``recovery_episodes``.
     """
     run_keys = [*present_keys(episodes, keys), "seed"]
-    ordered = episodes.sort_values([*run_keys, "episode"], kind="stable")
-    grouped = ordered.groupby(run_keys, sort=True, dropna=False)
+    run, order = _runs_in_episode_order(episodes, run_keys)
     counts = ["advised", *teacher_columns(episodes)]
+    values = ["episode", "return", "success", "length", *counts]
+    # only the columns aggregated, in run-then-episode order, grouped by one integer run id
+    ordered = pd.DataFrame({c: episodes[c].take(order).reset_index(drop=True) for c in values})
+    grouped = ordered.groupby(run[order], sort=True)
     runs = grouped.agg(
         n_episodes=("episode", "size"),
         mean_return=("return", "mean"),
@@ -123,18 +130,60 @@ def run_table(
         mean_length=("length", "mean"),
         steps=("length", "sum"),
     ).join(grouped[counts].sum())
+    sizes = runs["n_episodes"].to_numpy()
+    starts = np.cumsum(sizes) - sizes
+    firsts = episodes.iloc[order[starts]]  # a row of every run, runs in key order
+    runs.index = pd.MultiIndex.from_frame(firsts[run_keys])
     runs["advised_share"] = runs["advised"] / runs["steps"].where(runs["steps"] > 0)
     runs = _add_shares(runs)
-    runs["recovery_episodes"] = [_run_recovery(run, no_drift) for _, run in grouped]
+    runs["recovery_episodes"] = _run_recoveries(
+        ordered["success"].to_numpy(bool), firsts, runs, no_drift
+    )
     return runs.reset_index()
 
 
-def _run_recovery(run: pd.DataFrame, no_drift: Collection[str]) -> float:
-    """Recovery of one run (rows sorted by episode); NaN for no-drift experiments."""
-    experiment = run["experiment"].iat[0] if "experiment" in run else None
-    if "drift_interval" not in run or experiment in no_drift:
-        return float("nan")
-    return recovery_episodes(run["success"].to_numpy(), run["drift_interval"].iat[0])
+def _runs_in_episode_order(
+    episodes: pd.DataFrame, run_keys: list[str]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each row's run (numbered in key order) and the row order run by run, by episode.
+
+    The order is that of a stable sort by run keys and episode, taken without sorting the
+    frame where every run's rows already come in episode order (the engine writes them so).
+    """
+    run = episodes.groupby(run_keys, sort=True, dropna=False).ngroup().to_numpy()
+    episode = episodes["episode"].to_numpy()
+    order = np.argsort(run, kind="stable")
+    same_run = run[order][1:] == run[order][:-1]
+    if not (np.diff(episode[order]) >= 0)[same_run].all():
+        order = np.lexsort((episode, run))  # stable too
+    return run, order
+
+
+def _run_recoveries(
+    success: np.ndarray, firsts: pd.DataFrame, runs: pd.DataFrame, no_drift: Collection[str]
+) -> np.ndarray:
+    """Each run's :func:`recovery_episodes`.
+
+    Args:
+        success: Success per episode, run by run in episode order (runs as in ``runs``).
+        firsts: The first row of each run, runs as in ``runs``.
+        runs: The run table so far (``n_episodes``).
+        no_drift: Experiments without drift: NaN, as runs without a positive drift interval.
+    """
+    out = np.full(len(runs), np.nan)
+    if "drift_interval" not in firsts or not len(runs):
+        return out
+    sizes = runs["n_episodes"].to_numpy()
+    starts = np.cumsum(sizes) - sizes
+    tau = firsts["drift_interval"].to_numpy(float)
+    drifts = np.isfinite(tau) & (tau > 0)
+    if "experiment" in firsts:
+        drifts &= ~firsts["experiment"].isin(list(no_drift)).to_numpy()
+    taus = np.where(drifts, tau, 0).astype(np.int64)
+    for size, t in set(zip(sizes[drifts], taus[drifts], strict=True)):
+        which = np.flatnonzero(drifts & (sizes == size) & (taus == t))
+        out[which] = _recoveries(success[starts[which][:, None] + np.arange(size)], int(t))
+    return out
 
 
 def _add_shares(frame: pd.DataFrame) -> pd.DataFrame:
@@ -240,11 +289,14 @@ def learning_curve(
     keys = present_keys(episodes, keys)
     run_keys = [*keys, "seed"]
     cols = [*run_keys, "episode", "return", "success"]
-    df = episodes[cols].sort_values([*run_keys, "episode"], kind="stable")
+    df = episodes[cols].take(_runs_in_episode_order(episodes, run_keys)[1])
     df["success"] = df["success"].astype(float)
-    by_run = df.groupby(run_keys, sort=False, dropna=False)
-    for col in ("return", "success"):
-        df[col] = by_run[col].transform(lambda s: moving_average(s.to_numpy(), window))
+    if window > 1:
+        by_run = df.groupby(run_keys, sort=False, dropna=False)
+        for col in ("return", "success"):
+            df[col] = by_run[col].transform(lambda s: moving_average(s.to_numpy(), window))
+    else:  # what moving_average returns for a window of 1
+        df["return"] = df["return"].astype(float)
     grouped = df.groupby([*keys, "episode"], sort=True, dropna=False)
     curve = grouped.agg(
         n_seeds=("seed", "size"),

@@ -225,3 +225,33 @@ def test_config_labels_name_varying_keys_only(runs):
         "rho=1,omega=1",
     }
     assert set(config_labels(runs[runs["experiment"] == "bias"])) == {"all"}
+
+
+def test_tables_do_not_depend_on_the_row_order(episodes):
+    """Runs in episode order (the engine's layout, taken without sorting) or shuffled rows."""
+    keys = ["experiment", "rho", "omega", "sigma", "drift_interval", "seed", "episode"]
+    blocks = episodes.sort_values(keys, kind="stable")
+    # experiments and runs out of key order, each run's episodes in order
+    blocks = blocks.iloc[np.argsort(-blocks["seed"].to_numpy(), kind="stable")]
+    blocks = blocks.iloc[np.argsort(blocks["experiment"] != "drift", kind="stable")]
+    assert not blocks["episode"].is_monotonic_increasing
+    pd.testing.assert_frame_equal(run_table(blocks), run_table(episodes))
+    for window in (1, 3):
+        pd.testing.assert_frame_equal(
+            learning_curve(blocks, window=window), learning_curve(episodes, window=window)
+        )
+    by_hand = run_table(episodes.sort_values(keys)).set_index(keys[:-1])
+    pd.testing.assert_frame_equal(run_table(blocks).set_index(keys[:-1]), by_hand)
+
+
+def test_recovery_of_runs_of_different_lengths_and_drift_intervals(episodes):
+    one = episodes[(episodes["experiment"] == "drift") & (episodes["rho"] == 0.2)]
+    one = one[(one["omega"] == 1.0) & (one["seed"] == 0) & (one["episode"] < 25)]
+    short = one.assign(drift_interval=5, omega=0.5)  # τ = 5, 25 episodes
+    runs = run_table(pd.concat([episodes, short]))
+    got = runs.loc[runs["omega"] == 0.5, "recovery_episodes"].item()
+    # successes at 0, 12, 13, 20, ...; drifts at 5, 10, 15, 20: 5 (none), 2, 5 (none), 0
+    assert got == pytest.approx((5 + 2 + 5 + 0) / 4)
+    assert got == recovery_episodes(np.isin(np.arange(25), list(SUCCESS[0][0])), 5)
+    others = runs[runs["omega"] != 0.5].set_index(["experiment", "rho", "omega", "seed"])
+    pd.testing.assert_frame_equal(others, run_table(episodes).set_index(others.index.names))
