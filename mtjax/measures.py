@@ -116,12 +116,19 @@ def select_group(
     exp = runs[(runs["experiment"] == experiment) & _matches(runs, where or {})]
     keys = [k for k in DEFAULT_KEYS if k != "experiment" and k in exp]
     advised = teacher_columns(exp)
+    cols = {c: exp[c].to_numpy(float) for c in VALUE_COLUMNS if c in exp}
+    cols["advised"] = np.asfortranarray(
+        exp[advised].to_numpy(float).reshape(len(exp), len(advised))
+    )  # teacher columns contiguous: a resample gathers them one by one
+    if not keys:
+        return [Stratum({}, cols)]
+    config = exp.groupby(keys, sort=True, dropna=False).ngroup().to_numpy()
+    order = np.argsort(config, kind="stable")  # configurations in key order, runs as they come
+    values = {k: exp[k].to_numpy(float) for k in keys}
     strata = []
-    for values, part in exp.groupby(keys, sort=True, dropna=False) if keys else [((), exp)]:
-        values = values if isinstance(values, tuple) else (values,)
-        cols = {c: part[c].to_numpy(float) for c in VALUE_COLUMNS if c in part}
-        cols["advised"] = part[advised].to_numpy(float).reshape(len(part), len(advised))
-        strata.append(Stratum(dict(zip(keys, map(float, values), strict=True)), cols))
+    for rows in np.split(order, np.flatnonzero(np.diff(config[order])) + 1) if len(order) else []:
+        key = {k: float(v[rows[0]]) for k, v in values.items()}
+        strata.append(Stratum(key, {c: v[rows] for c, v in cols.items()}))
     return strata
 
 
