@@ -55,8 +55,9 @@ def config_labels(df: pd.DataFrame, keys: Sequence[str] = DEFAULT_KEYS) -> pd.Se
     varying = [k for k in keys if k != "experiment" and k in df and df[k].nunique() > 1]
     if not varying:
         return pd.Series("all", index=df.index)
-    parts = [df[k].map(lambda v, k=k: f"{k}={_fmt(v)}") for k in varying]
-    return pd.concat(parts, axis=1).agg(",".join, axis=1)
+    # each key's distinct values formatted once, then joined column-wise
+    parts = [df[k].map({v: f"{k}={_fmt(v)}" for v in df[k].unique()}) for k in varying]
+    return parts[0].str.cat(parts[1:], sep=",").rename(None)
 
 
 def _fmt(value: object) -> str:
