@@ -151,13 +151,35 @@ def _runs_in_episode_order(
     The order is that of a stable sort by run keys and episode, taken without sorting the
     frame where every run's rows already come in episode order (the engine writes them so).
     """
-    run = episodes.groupby(run_keys, sort=True, dropna=False).ngroup().to_numpy()
+    run = _run_ids(episodes, run_keys)
     episode = episodes["episode"].to_numpy()
     order = np.argsort(run, kind="stable")
     same_run = run[order][1:] == run[order][:-1]
     if not (np.diff(episode[order]) >= 0)[same_run].all():
         order = np.lexsort((episode, run))  # stable too
     return run, order
+
+
+def _run_ids(episodes: pd.DataFrame, run_keys: list[str]) -> np.ndarray:
+    """Each row's run, numbered as ``groupby(run_keys, sort=True, dropna=False).ngroup()``.
+
+    A run's rows come in stretches: only the first row of each stretch (a key differs from the
+    row before) is grouped, and its number repeated over the stretch.
+    """
+    n = len(episodes)
+    starts = np.zeros(n, dtype=bool)
+    starts[:1] = True
+    for k in run_keys:
+        col = episodes[k]
+        if isinstance(col.dtype, np.dtype):
+            x = col.to_numpy()
+            starts[1:] |= x[1:] != x[:-1]
+        else:  # e.g. Arrow strings
+            starts[1:] |= col.ne(col.shift()).to_numpy(bool, na_value=True)[1:]
+    first = np.flatnonzero(starts)
+    heads = episodes[run_keys].iloc[first]
+    codes = heads.groupby(run_keys, sort=True, dropna=False).ngroup().to_numpy()
+    return np.repeat(codes, np.diff(np.append(first, n)))
 
 
 def _run_recoveries(
