@@ -14,6 +14,7 @@ from pathlib import Path
 import jax
 
 ENV = "JAX_COMPILATION_CACHE_DIR"
+MIN_COMPILE_ENV = "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"  # JAX's own; wins when set
 MIN_COMPILE_S = 0.5  # programs that compile faster than this are not worth a file
 
 
@@ -22,7 +23,9 @@ def use_compile_cache(directory: str | None) -> Path | None:
 
     Args:
       directory: the cache directory; None or empty turns the cache off. The environment
-        variable ``JAX_COMPILATION_CACHE_DIR``, when set, wins.
+        variable ``JAX_COMPILATION_CACHE_DIR``, when set, wins. Programs that compile in
+        under :data:`MIN_COMPILE_S` seconds are not stored, unless
+        ``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` says otherwise.
 
     Returns:
       The directory in use, or None when off or chosen through the environment.
@@ -31,5 +34,6 @@ def use_compile_cache(directory: str | None) -> Path | None:
         return None
     path = Path(directory).expanduser()
     jax.config.update("jax_compilation_cache_dir", str(path))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_S)
+    if MIN_COMPILE_ENV not in os.environ:
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_S)
     return path

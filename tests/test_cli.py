@@ -18,6 +18,7 @@ from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 
 from mtjax import io, pipeline, report, sweep
+from mtjax.compile_cache import MIN_COMPILE_ENV
 from mtjax.config import CONF_DIR, build_experiments, register_schema
 from mtjax.errors import ConfigError
 from mtjax.study import run_grid
@@ -221,8 +222,8 @@ def figure_names(outdir: Path) -> set[str]:
     return {p.stem for p in (outdir / "figures").glob("*.png")}
 
 
-def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+def cli(*args: str, cwd: Path, **env_vars: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONWARNINGS": "ignore", **env_vars}
     cmd = [sys.executable, "-m", "mtjax.sweep", *args]
     return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env, timeout=300)
 
@@ -249,21 +250,27 @@ def test_cli_refuses_a_bad_value_in_one_line(tmp_path):
 def test_the_compile_cache_is_filled_then_read_and_changes_no_result(tmp_path):
     cache = tmp_path / "cache"
     args = ["+exp=baseline", *TINY, "report.figures=false"]
-    first = cli(
-        *args, f"runs.compile_cache={cache}", f"hydra.run.dir={tmp_path / 'a'}", cwd=tmp_path
-    )
-    assert first.returncode == 0, first.stderr[-3000:]
+    every = {MIN_COMPILE_ENV: "0"}  # cache every program, however fast this machine compiles
+
+    def run(name: str, where: str) -> None:
+        done = cli(
+            *args,
+            f"runs.compile_cache={where}",
+            f"hydra.run.dir={tmp_path / name}",
+            cwd=tmp_path,
+            **every,
+        )
+        assert done.returncode == 0, done.stderr[-3000:]
+
+    run("a", str(cache))
     entries = {p: p.stat().st_mtime_ns for p in cache.rglob("*") if p.is_file()}
-    assert entries  # the step loop compiles for longer than the threshold
-    again = cli(
-        *args, f"runs.compile_cache={cache}", f"hydra.run.dir={tmp_path / 'b'}", cwd=tmp_path
-    )
-    off = cli(*args, "runs.compile_cache=null", f"hydra.run.dir={tmp_path / 'c'}", cwd=tmp_path)
-    assert again.returncode == 0 and off.returncode == 0, again.stderr[-3000:] + off.stderr
+    assert entries
+    run("b", str(cache))
     assert {p: p.stat().st_mtime_ns for p in entries} == entries  # read, not compiled again
+    run("c", "null")
     want = pd.read_parquet(tmp_path / "a" / "episodes.parquet")
-    for run in ("b", "c"):
-        pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / run / "episodes.parquet"), want)
+    for name in ("b", "c"):
+        pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / name / "episodes.parquet"), want)
 
 
 @pytest.mark.e2e
