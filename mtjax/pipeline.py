@@ -17,6 +17,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import jax
+import numpy as np
 import pandas as pd
 
 from mtjax import io, report
@@ -119,11 +120,14 @@ def run_experiment(spec: ExperimentSpec, outdir: Path) -> tuple[pd.DataFrame, di
 
 
 def concat_episodes(frames: list[pd.DataFrame]) -> pd.DataFrame:
-    """One episodes frame; a teacher an experiment does not have advised 0 steps in it."""
-    episodes = pd.concat(frames, ignore_index=True)
-    cols = teacher_columns(episodes, ADVISED_PREFIX)
-    episodes[cols] = episodes[cols].fillna(0).astype("int32")
-    return episodes
+    """One episodes frame; a teacher an experiment does not have advised 0 steps in it.
+
+    The missing columns are added as int32 zeros before concatenating, so pandas never fills
+    millions of rows with NaN (float) to convert them back.
+    """
+    cols = dict.fromkeys(c for f in frames for c in teacher_columns(f, ADVISED_PREFIX))
+    zeros = lambda f: {c: np.zeros(len(f), np.int32) for c in cols if c not in f}  # noqa: E731
+    return pd.concat([f.assign(**zeros(f)) for f in frames], ignore_index=True)
 
 
 def study_statistics(specs: tuple[ExperimentSpec, ...], runs: pd.DataFrame) -> dict:

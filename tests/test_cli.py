@@ -324,3 +324,17 @@ def test_pipeline_teachers_are_those_run_grid_would_train(tmp_path):
     )
     pd.testing.assert_frame_equal(episodes, direct.to_dataframe(**spec.constants))
     assert times["teacher_training_s"] > 0 and times["compile_run_s"] >= times["compile_s"]
+
+
+def test_concat_episodes_gives_absent_teachers_zero_int_counts():
+    advised = pd.DataFrame(
+        {"experiment": ["drift"] * 2, "advised_T0": [3, 1], "advised_T1": [0, 2]}
+    )
+    alone = pd.DataFrame({"experiment": ["baseline"] * 3})
+    both = pipeline.concat_episodes(
+        [advised.astype({"advised_T0": "int32", "advised_T1": "int32"}), alone]
+    )
+    assert list(both.columns) == ["experiment", "advised_T0", "advised_T1"]
+    assert both["advised_T0"].tolist() == [3, 1, 0, 0, 0]
+    assert both["advised_T1"].tolist() == [0, 2, 0, 0, 0]
+    assert (both.dtypes[["advised_T0", "advised_T1"]] == "int32").all()
