@@ -28,7 +28,7 @@ import pyarrow.parquet as pq
 
 from mtjax import io
 from mtjax.checkpoint import Checkpoint
-from mtjax.execute import Block
+from mtjax.execute import Block, block_slices
 from mtjax.results import episode_frame
 from mtjax.rollout import RunParams
 from mtjax.study import execute, prepare
@@ -108,7 +108,7 @@ def stream_grid(
 
     done = lambda b: block_file(out, b).exists()  # noqa: E731
     execute(grid, save, devices=devices, progress=progress, store=store, skip=done)
-    n_blocks = -(-grid.keys.shape[0] // grid.block)
+    n_blocks = len(block_slices(grid.keys.shape[0], grid.block))
     files = tuple(block_file(out, b) for b in range(n_blocks))
     finite = np.concatenate([_finite_runs(f) for f in files])
     return Streamed(grid.configs, files, finite.reshape(len(grid.configs), seeds), steps[0])
