@@ -157,7 +157,12 @@ def _in_groups(fn, n_groups: int, per_run: bool):
 
 # XLA's default copy insertion copies seven small carries of the step loop every step; its
 # region analysis sees they can be updated in place (4.8 -> 4.4 us per step of a 50-run group).
-CPU_OPTIONS = {"xla_cpu_copy_insertion_use_region_analysis": True}
+# 512-bit vectors where the CPU has them (AVX-512; elsewhere LLVM keeps the widest it has):
+# 12.0 -> 13.3 M steps/s on the drift study, one device. Elementwise code, so same results.
+CPU_OPTIONS = {
+    "xla_cpu_copy_insertion_use_region_analysis": True,
+    "xla_cpu_prefer_vector_width": 512,
+}
 
 
 def tuned_jit(fn=None, **jit_kwargs):
