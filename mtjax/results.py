@@ -10,6 +10,12 @@ import pandas as pd
 METRICS = ("return", "success", "length", "advised", "scores")
 
 
+def named_metrics(metrics) -> dict[str, np.ndarray]:
+    """An ``EpisodeMetrics`` as arrays named by :data:`METRICS` (``ret`` is ``return``)."""
+    fields = ("ret", "success", "length", "advised", "scores")
+    return {name: np.asarray(getattr(metrics, f)) for name, f in zip(METRICS, fields, strict=True)}
+
+
 @dataclasses.dataclass(frozen=True)
 class GridResult:
     """Per-episode metrics of every run of a grid.

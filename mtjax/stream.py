@@ -29,7 +29,7 @@ import pyarrow.parquet as pq
 from mtjax import io
 from mtjax.checkpoint import Checkpoint
 from mtjax.execute import Block, block_slices
-from mtjax.results import episode_frame
+from mtjax.results import episode_frame, named_metrics
 from mtjax.rollout import RunParams
 from mtjax.study import execute, prepare
 from mtjax.teachers import TeacherProfiles, Teachers
@@ -89,29 +89,26 @@ def stream_grid(
         for old in out.glob("episodes/block_*.parquet"):
             old.unlink()
     io.write_csv(out / "configs.csv", grid.configs.rename_axis("config").reset_index())
-    steps = [0]
+    finite, steps = {}, {}  # of the blocks this call runs
 
     def save(b: Block) -> None:
         run = np.arange(b.runs.start, b.runs.stop)
-        metrics = {
-            "return": b.metrics.ret,
-            "success": b.metrics.success,
-            "length": b.metrics.length,
-            "advised": b.metrics.advised,
-        }
+        n_episodes = b.metrics.ret.shape[1]
+        metrics = named_metrics(b.metrics)
         frame = episode_frame(grid.configs, run // seeds, run % seeds, metrics, **constants)
-        frame.insert(len(constants), "config", np.repeat(run // seeds, b.metrics.ret.shape[1]))
-        frame["finite"] = np.repeat(b.finite, b.metrics.ret.shape[1])
+        frame.insert(len(constants), "config", np.repeat(run // seeds, n_episodes))
+        finite[b.index], steps[b.index] = b.finite, int(metrics["length"].sum())
+        frame["finite"] = np.repeat(finite[b.index], n_episodes)
         io.write_parquet(block_file(out, b.index), frame)
         store.discard(b.index)
-        steps[0] += int(b.metrics.length.sum())
 
     done = lambda b: block_file(out, b).exists()  # noqa: E731
     execute(grid, save, devices=devices, progress=progress, store=store, skip=done)
     n_blocks = len(block_slices(grid.keys.shape[0], grid.block))
     files = tuple(block_file(out, b) for b in range(n_blocks))
-    finite = np.concatenate([_finite_runs(f) for f in files])
-    return Streamed(grid.configs, files, finite.reshape(len(grid.configs), seeds), steps[0])
+    flags = [finite[b] if b in finite else _finite_runs(f) for b, f in enumerate(files)]
+    shape = (len(grid.configs), seeds)
+    return Streamed(grid.configs, files, np.concatenate(flags).reshape(shape), sum(steps.values()))
 
 
 def _finite_runs(path: Path) -> np.ndarray:

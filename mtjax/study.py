@@ -23,7 +23,7 @@ from mtjax.execute import (
     train_shared,
 )
 from mtjax.grid import product, run_keys, stack
-from mtjax.results import GridResult
+from mtjax.results import GridResult, named_metrics
 from mtjax.rollout import RunParams
 from mtjax.teachers import TeacherProfiles, Teachers
 from mtjax.types import PRNGKey
@@ -178,14 +178,7 @@ def _quiet(progress: bool | None) -> bool | None:
 def _result(configs, seeds, blocks: list[Block], names) -> GridResult:
     metrics = jax.tree.map(lambda *xs: np.concatenate(xs), *(b.metrics for b in blocks))
     shape = (len(configs), seeds)
-    arrays = {
-        "return": metrics.ret,
-        "success": metrics.success,
-        "length": metrics.length,
-        "advised": metrics.advised,
-        "scores": metrics.scores,
-    }
-    arrays = {k: v.reshape(*shape, *v.shape[1:]) for k, v in arrays.items()}
+    arrays = {k: v.reshape(*shape, *v.shape[1:]) for k, v in named_metrics(metrics).items()}
     finite = np.concatenate([b.finite for b in blocks]).reshape(shape)
     return GridResult(configs, arrays, finite, names)
 
