@@ -138,7 +138,7 @@ def run_table(
     runs["advised_share"] = runs["advised"] / runs["steps"].where(runs["steps"] > 0)
     runs = _add_shares(runs)
     runs["recovery_episodes"] = _run_recoveries(
-        ordered["success"].to_numpy(bool), firsts, runs, no_drift
+        ordered["success"].to_numpy(bool), firsts, sizes, starts, no_drift
     )
     return runs.reset_index()
 
@@ -183,21 +183,24 @@ def _run_ids(episodes: pd.DataFrame, run_keys: list[str]) -> np.ndarray:
 
 
 def _run_recoveries(
-    success: np.ndarray, firsts: pd.DataFrame, runs: pd.DataFrame, no_drift: Collection[str]
+    success: np.ndarray,
+    firsts: pd.DataFrame,
+    sizes: np.ndarray,
+    starts: np.ndarray,
+    no_drift: Collection[str],
 ) -> np.ndarray:
     """Each run's :func:`recovery_episodes`.
 
     Args:
-        success: Success per episode, run by run in episode order (runs as in ``runs``).
-        firsts: The first row of each run, runs as in ``runs``.
-        runs: The run table so far (``n_episodes``).
+        success: Success per episode, run by run in episode order.
+        firsts: The first row of each run.
+        sizes: Episodes of each run.
+        starts: Where each run's episodes begin in ``success``.
         no_drift: Experiments without drift: NaN, as runs without a positive drift interval.
     """
-    out = np.full(len(runs), np.nan)
-    if "drift_interval" not in firsts or not len(runs):
+    out = np.full(len(sizes), np.nan)
+    if "drift_interval" not in firsts or not len(sizes):
         return out
-    sizes = runs["n_episodes"].to_numpy()
-    starts = np.cumsum(sizes) - sizes
     tau = firsts["drift_interval"].to_numpy(float)
     drifts = np.isfinite(tau) & (tau > 0)
     if "experiment" in firsts:
