@@ -1,10 +1,10 @@
-"""The benchmark: ``python -m mtjax.bench [--quick] [--devices 1 2] [--numpy-runs 5]``.
+"""The benchmark: ``python -m mtjax.bench [--quick] [--devices 1 2] [--numpy-runs 25]``.
 
 For the drift, bias and whole paper studies it prints compile time, run time, episodes and real
 environment steps per second (the sum of episode lengths: steps after an episode ended are not
 counted) and peak memory (the peak resident set size of a fresh process that ran only that
 study), once per device count; then the plain per-step NumPy loop (``experiments/numpy_loop.py``)
-on a few runs of each experiment, at configurations drawn uniformly from the study's grid, and
+on runs of each experiment, one per configuration of its grid (at most ``--numpy-runs``), and
 the ratio of the two per run and per real step, all in this one invocation.
 
 ``python -m mtjax.bench --stream 100000`` instead runs the drift grid with 100,000 runs (4,000
@@ -105,8 +105,19 @@ def measure(study: str, devices: int, seeds: int, episodes: int) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def spread(n: int, runs: int, rng: np.random.Generator) -> np.ndarray:
+    """``runs`` indices of ``n`` configurations: whole random permutations, then part of one."""
+    order = [rng.permutation(n) for _ in range(-(-runs // n))]
+    return np.concatenate(order)[:runs]
+
+
 def numpy_sample(spec, runs: int, episodes: int, rng: np.random.Generator) -> dict:
-    """Times the NumPy loop on ``runs`` runs at configurations drawn from ``spec``'s grid."""
+    """Times the NumPy loop on ``runs`` runs at configurations of ``spec``'s grid.
+
+    The configurations are drawn without replacement, and with ``runs`` at least the grid's size
+    every configuration runs (the rest again in a new draw), so the mean time per run estimates
+    the whole grid's: a run's length depends on its configuration (low ρ·ω runs learn slowly).
+    """
     loop = load_numpy_loop()
     experiment = (
         "baseline"
@@ -129,7 +140,7 @@ def numpy_sample(spec, runs: int, episodes: int, rng: np.random.Generator) -> di
         ]
     )
     seconds, steps = 0.0, 0
-    for i in rng.choice(len(configs), size=runs):
+    for i in spread(len(configs), runs, rng):
         start = time.perf_counter()
         out = loop.run_student(
             np.random.default_rng(int(i)),
@@ -201,7 +212,9 @@ def main(argv=None) -> None:
     ap.add_argument("--seeds", type=int, default=50)
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--devices", type=int, nargs="+", default=[1, os.cpu_count() or 1])
-    ap.add_argument("--numpy-runs", type=int, default=5, help="NumPy-loop runs per experiment")
+    ap.add_argument(
+        "--numpy-runs", type=int, default=25, help="NumPy-loop runs per experiment (drift grid: 25)"
+    )
     ap.add_argument("--studies", nargs="+", default=list(STUDIES), choices=STUDIES)
     ap.add_argument("--child", choices=STUDIES, help=argparse.SUPPRESS)
     ap.add_argument(
@@ -236,8 +249,8 @@ def main(argv=None) -> None:
                 flush=True,
             )
     print(
-        f"\nNumPy loop, {args.numpy_runs} runs per experiment at random grid configurations "
-        "(teacher training excluded):"
+        f"\nNumPy loop, {args.numpy_runs} runs per experiment spread over its grid's "
+        "configurations (teacher training excluded):"
     )
     print(
         f"{'study':<7} {'dev':>3} {'numpy s/run':>11} {'mtjax s/run':>11} {'per run':>8} "
