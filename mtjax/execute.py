@@ -101,9 +101,10 @@ def play_lanes(state, tables, *, params, teachers, lookup, goal_noise: bool, per
 def play_stretches(state, tables, params, teachers, lookup, *, stretch: int, **kw):
     """:func:`play_lanes` over consecutive stretches of at most ``stretch`` episodes.
 
-    Keeps the tables and metric buffers that a step reads and writes small: past some size XLA
-    on CPU splits a step's gathers and scatters across threads, which costs more than it saves
-    for one row per lane (measured: 7 µs instead of 0.8 µs per step for 50 lanes, 300 episodes).
+    Keeps the tables and metric buffers that a step reads and writes small. Longer stretches
+    leave fewer lanes idle but make every step dearer (50 lanes, 300 episodes: 1.06 lane-steps
+    per real step instead of 1.10, 75 ns per lane-step instead of 70), and past a few hundred KB
+    XLA on CPU splits a step's gathers and scatters across threads (docs/PERFORMANCE.md).
     """
     n = tables.shape[1]
     size = _stretch_size(n, stretch)
