@@ -140,10 +140,10 @@ def numpy_sample(spec, runs: int, episodes: int, rng: np.random.Generator) -> di
         ]
     )
     seconds, steps = 0.0, 0
-    for i in spread(len(configs), runs, rng):
+    for k, i in enumerate(spread(len(configs), runs, rng)):
         start = time.perf_counter()
         out = loop.run_student(
-            np.random.default_rng(int(i)),
+            np.random.default_rng(k),  # a configuration drawn twice runs with another seed
             teacher_q,
             experiment=experiment,
             episodes=episodes,
