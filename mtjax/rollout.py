@@ -74,7 +74,7 @@ class Play(NamedTuple):
     """A run in the middle of a stretch of episodes: the carry of the step loop."""
 
     q: Array  # (n_states, n_actions) float32 the learner's table
-    ledger: Array  # (n_teachers, 4) float32 per teacher: C_i, n_i, Σ r², advised this episode
+    ledger: Array  # (n_teachers, 4) float32 per teacher: C_i, n_i, Σ r², advised this stretch
     ep: Array  # () int32 row of the episode table being played; n when the stretch is done
     pos: Array  # () int32 state index
     row: Array  # (n_actions,) float32 Q[pos], kept up to date so a step need not look it up
@@ -83,7 +83,8 @@ class Play(NamedTuple):
     now: Array  # (TABLE_WORDS,) uint32 the episode table's row of this episode
     u: Array  # (len(_columns),) float32 this step's uniforms, the columns the program reads
     z: tuple[Array, Array]  # () float32 this step's perceived-goal offset (row, col)
-    out: Array  # (n, 3 + 2 n_teachers) uint32 metrics of finished episodes (floats as bits)
+    out: Array  # (n, 3) uint32 return (float bits), success and length of finished episodes
+    books: Array  # (n, n_teachers, 4) float32 the ledger when each finished episode ended
 
 
 def init_state(params: RunParams, n_teachers: int) -> RunState:
@@ -183,7 +184,8 @@ def play_init(
         now=now,
         u=u,
         z=z,
-        out=jnp.zeros((n, 3 + 2 * n_teachers), jnp.uint32),
+        out=jnp.zeros((n, 3), jnp.uint32),
+        books=jnp.zeros((n, n_teachers, 4), jnp.float32),
     )
 
 
@@ -230,14 +232,13 @@ def playing(c: Play) -> Array:
 
 def play_result(c: Play) -> tuple[RunState, EpisodeMetrics]:
     """The state and the (n, ...) metrics once every episode of the stretch has ended."""
-    n_teachers = c.ledger.shape[0]
     as_float = lambda x: jax.lax.bitcast_convert_type(x, jnp.float32)  # noqa: E731
     metrics = EpisodeMetrics(
         ret=as_float(c.out[:, 0]),
         success=c.out[:, 1].astype(jnp.bool_),
         length=c.out[:, 2].astype(jnp.int32),
-        advised=c.out[:, 3 : 3 + n_teachers].astype(jnp.int32),
-        scores=as_float(c.out[:, 3 + n_teachers :]),
+        advised=jnp.diff(c.books[:, :, 3], axis=0, prepend=0.0).astype(jnp.int32),
+        scores=c.books[:, :, 0],
     )
     return RunState(q=c.q, scores=_scores(c.ledger)), metrics
 
@@ -334,15 +335,16 @@ def advance(
         ledger = _book(ledger, d.teacher, e.r_teacher, d.consulted, credited)
     ret = c.ret + e.reward
     success = e.pos == c.now[GOAL_CELL].astype(jnp.int32)
-    record = _metrics_row(ret, success, e.t, ledger[:, 3], ledger[:, 0])
-    out = c.out.at[jnp.where(active & ended, c.ep, n)].set(record, mode="drop")
+    slot = jnp.where(active & ended, c.ep, n)  # out of range: dropped
+    out = c.out.at[slot].set(_episode_record(ret, success, e.t), mode="drop")
+    books = c.books.at[slot].set(ledger, mode="drop") if teachers is not None else c.books
     keep = lambda new, old: jnp.where(active, new, old)  # noqa: E731
     zero = lambda x: jnp.where(restart, jnp.zeros_like(x), x)  # noqa: E731
     now, t = jnp.where(restart, following, c.now), zero(keep(e.t, c.t))
     u, z = _draws(now, t, params, teachers, goal_noise)
     return Play(
         q=q,
-        ledger=jnp.where(restart & (jnp.arange(4) == 3), 0.0, ledger),
+        ledger=ledger,
         ep=c.ep + restart.astype(jnp.int32),
         pos=pos,
         row=row,
@@ -352,6 +354,7 @@ def advance(
         u=u,
         z=z,
         out=out,
+        books=books,
     )
 
 
@@ -409,10 +412,10 @@ def _book(ledger: Array, teacher: Array, reward: Array, advised: Array, credited
     return ledger.at[index].add(row, mode="drop")
 
 
-def _metrics_row(ret, success, length, advised, scores) -> Array:
-    bits = lambda x: jax.lax.bitcast_convert_type(x, jnp.uint32)  # noqa: E731
-    head = jnp.stack([bits(ret), success.astype(jnp.uint32), length.astype(jnp.uint32)])
-    return jnp.concatenate([head, advised.astype(jnp.uint32), bits(scores)])
+def _episode_record(ret: Array, success: Array, length: Array) -> Array:
+    """(3,) uint32 an episode's return (float bits), success and length."""
+    bits = jax.lax.bitcast_convert_type(ret, jnp.uint32)
+    return jnp.stack([bits, success.astype(jnp.uint32), length.astype(jnp.uint32)])
 
 
 def goal_noise_needed(params: RunParams, teachers: Teachers | None) -> bool:
