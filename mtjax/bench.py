@@ -29,7 +29,6 @@ from pathlib import Path
 import numpy as np
 
 STUDIES = ("drift", "bias", "paper")
-GRID = (0.2, 0.4, 0.6, 0.8, 1.0)  # rho and omega of the drift grid
 NUMPY_LOOP = Path(__file__).resolve().parents[1] / "experiments" / "numpy_loop.py"
 
 
@@ -168,26 +167,29 @@ def machine() -> str:
 
 
 def stream(runs: int, out: str, block: int, episodes: int) -> dict:
-    """The drift grid with ``runs`` runs (25 configurations), streamed block by block to ``out``.
+    """The drift study's grid with ``runs`` runs, streamed block by block to ``out``.
 
-    Returns the wall time, the real steps, the block files and the peak RSS, which one block
-    bounds whatever ``runs`` is. A second call with the same ``out`` resumes.
+    The grid is ``+exp=drift`` with as many seeds per configuration as ``runs`` needs. Returns
+    the wall time, the real steps, the block files and the peak RSS, which one block bounds
+    whatever ``runs`` is. A second call with the same ``out`` resumes.
     """
     from mtjax.devices import use_cpu_cores
 
     use_cpu_cores()
     import jax
 
-    import mtjax
     from mtjax.stream import stream_grid
 
+    spec = _specs("drift", 1, episodes)[0]
     start = time.perf_counter()
     streamed = stream_grid(
-        mtjax.drift_run(n_episodes=episodes),
-        {"rho": GRID, "omega": GRID},
+        spec.base,
+        spec.axes,
         out=out,
-        seeds=-(-runs // len(GRID) ** 2),
-        teachers=mtjax.drift_specialists(),
+        seeds=-(-runs // spec.n_configs),
+        seed=spec.seed,
+        teachers=spec.teachers,
+        teacher_episodes=spec.teacher_episodes,
         block=block,
         chunk=min(episodes, 100),
         progress=None,
