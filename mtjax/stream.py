@@ -28,7 +28,7 @@ import pyarrow.parquet as pq
 
 from mtjax import io
 from mtjax.checkpoint import Checkpoint
-from mtjax.execute import Block, block_slices
+from mtjax.execute import Block
 from mtjax.results import episode_frame, named_metrics
 from mtjax.rollout import RunParams
 from mtjax.study import execute, prepare
@@ -93,10 +93,10 @@ def stream_grid(
 
     def save(b: Block) -> None:
         run = np.arange(b.runs.start, b.runs.stop)
-        n_episodes = b.metrics.ret.shape[1]
+        config, n_episodes = run // seeds, b.metrics.ret.shape[1]
         metrics = named_metrics(b.metrics)
-        frame = episode_frame(grid.configs, run // seeds, run % seeds, metrics, **constants)
-        frame.insert(len(constants), "config", np.repeat(run // seeds, n_episodes))
+        frame = episode_frame(grid.configs, config, run % seeds, metrics, **constants)
+        frame.insert(len(constants), "config", np.repeat(config, n_episodes))
         finite[b.index], steps[b.index] = b.finite, int(metrics["length"].sum())
         frame["finite"] = np.repeat(finite[b.index], n_episodes)
         io.write_parquet(block_file(out, b.index), frame)
@@ -104,8 +104,7 @@ def stream_grid(
 
     done = lambda b: block_file(out, b).exists()  # noqa: E731
     execute(grid, save, devices=devices, progress=progress, store=store, skip=done)
-    n_blocks = len(block_slices(grid.keys.shape[0], grid.block))
-    files = tuple(block_file(out, b) for b in range(n_blocks))
+    files = tuple(block_file(out, b) for b in range(grid.n_blocks))
     flags = [finite[b] if b in finite else _finite_runs(f) for b, f in enumerate(files)]
     shape = (len(grid.configs), seeds)
     return Streamed(grid.configs, files, np.concatenate(flags).reshape(shape), sum(steps.values()))

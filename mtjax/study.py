@@ -97,6 +97,11 @@ class Prepared(NamedTuple):
     chunk: int  # episodes per chunk
     fingerprint: str  # what a checkpoint of this grid is stamped with
 
+    @property
+    def n_blocks(self) -> int:
+        """Blocks the runs are played in (the last may be shorter)."""
+        return len(block_slices(self.keys.shape[0], self.block))
+
 
 def prepare(
     base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, chunk, block
@@ -136,9 +141,8 @@ def execute(
     skip: Callable[[int], bool] | None = None,
 ) -> None:
     """Runs a prepared grid block by block, with a progress bar over chunks and checkpoints."""
-    n_blocks = len(block_slices(grid.keys.shape[0], grid.block))
     n_chunks = -(-grid.params.n_episodes // grid.chunk)
-    todo = [b for b in range(n_blocks) if skip is None or not skip(b)]
+    todo = [b for b in range(grid.n_blocks) if skip is None or not skip(b)]
     bar = tqdm(
         total=len(todo) * n_chunks, disable=_quiet(progress), desc="episode chunks", unit="chunk"
     )
