@@ -1,4 +1,4 @@
-# mtjax study config. The schema (types and defaults) is mtjax.config.Config; every key is
+# mtjax study config. The schema (types and defaults) is mtjax.cli.config.Config; every key is
 # documented in docs/CONFIG.md. Choose a study with +exp=<name> (conf/exp/).
 defaults:
   - schema

@@ -22,7 +22,7 @@ import os
 from pathlib import Path
 
 import mtjax
-from mtjax import figures, tables
+from mtjax.analysis import figures, tables
 
 SEEDS = int(os.environ.get("MTJAX_NOTEBOOK_SEEDS", "10"))
 EPISODES = int(os.environ.get("MTJAX_NOTEBOOK_EPISODES", "300"))

@@ -4,24 +4,31 @@ The names below are the notebook API; each is a pure function or a params builde
 unless it says otherwise (``run_grid`` batches).
 """
 
-from mtjax.advice import AdviceParams, advice_params, advise, perceived_goal
-from mtjax.env import EnvParams, EnvState, RewardProfile, reset, reward_profile, step
-from mtjax.grid import AXES, product, run_key
-from mtjax.presets import bias_run, drift_run, run_params
-from mtjax.qlearning import AgentParams, agent_params, epsilon, epsilon_greedy, greedy, q_update
-from mtjax.results import GridResult
-from mtjax.rollout import EpisodeMetrics, RunParams, RunState, episode, run, run_episodes
-from mtjax.selection import RULES, Scores, SelectionParams, credit, select, selection_params
-from mtjax.stream import Streamed, stream_grid
-from mtjax.study import run_grid
-from mtjax.teachers import (
+from mtjax.core.advice import AdviceParams, advice_params, advise, perceived_goal
+from mtjax.core.env import EnvParams, EnvState, RewardProfile, reset, reward_profile, step
+from mtjax.core.qlearning import (
+    AgentParams,
+    agent_params,
+    epsilon,
+    epsilon_greedy,
+    greedy,
+    q_update,
+)
+from mtjax.core.selection import RULES, Scores, SelectionParams, credit, select, selection_params
+from mtjax.core.teachers import (
     TeacherProfiles,
     Teachers,
     bias_profiles,
     drift_specialists,
     teacher_profiles,
-    train_teachers,
 )
+from mtjax.engine.grid import AXES, product, run_key
+from mtjax.engine.presets import bias_run, drift_run, run_params
+from mtjax.engine.results import GridResult
+from mtjax.engine.rollout import EpisodeMetrics, RunParams, RunState, episode, run, run_episodes
+from mtjax.engine.stream import Streamed, stream_grid
+from mtjax.engine.study import run_grid
+from mtjax.engine.training import train_teachers
 
 __all__ = [
     "AXES",

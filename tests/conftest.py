@@ -13,8 +13,8 @@ import math
 import jax
 
 import mtjax
-from mtjax.bench import load_numpy_loop  # noqa: F401  (re-exported for the tests)
-from mtjax.execute import experiment_keys, train_shared
+from mtjax.engine.execute import experiment_keys
+from mtjax.engine.training import train_shared
 
 jax.config.update("jax_debug_key_reuse", True)
 

@@ -14,10 +14,10 @@ import pytest
 import yaml
 from hydra import compose, initialize_config_dir
 
-from mtjax.ablation import DEFAULT, Part, changes, parse_parts, runs_of_reading
-from mtjax.audit import NOT_COMPARABLE, NOT_REPRODUCED, REPRODUCED
-from mtjax.config import CONF_DIR, build_experiments, register_schema
-from mtjax.mechanism import advice_by_episode, leader_share, score_runs, scores_figure
+from mtjax.analysis.mechanism import advice_by_episode, leader_share, score_runs, scores_figure
+from mtjax.audit.ablation import DEFAULT, Part, changes, parse_parts, runs_of_reading
+from mtjax.audit.claims import NOT_COMPARABLE, NOT_REPRODUCED, REPRODUCED
+from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
 
 ABLATION = CONF_DIR / "exp" / "ablation.yaml"
 TINY = ["runs.seeds=2", "runs.episodes=5", "runs.chunk=5", "teachers.episodes=20"]
@@ -108,7 +108,7 @@ def test_mechanism_scores_and_advice_of_a_tiny_run(tmp_path: Path):
 
 def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    cmd = [sys.executable, "-m", "mtjax.sweep", *args]
+    cmd = [sys.executable, "-m", "mtjax.cli.sweep", *args]
     return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env, timeout=600)
 
 

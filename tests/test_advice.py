@@ -6,8 +6,8 @@ import numpy as np
 from conftest import assert_share, drift_base, drift_teachers
 
 import mtjax
-from mtjax.env import RewardProfile
-from mtjax.types import replace
+from mtjax.core.env import RewardProfile
+from mtjax.core.types import replace
 
 N_DRAWS = 40_000
 UP, DOWN, LEFT, RIGHT = range(4)

@@ -10,19 +10,7 @@ import pandas as pd
 import pytest
 from scipy import stats as sps
 
-from mtjax import consistency as cs
-from mtjax.audit import (
-    NOT_COMPARABLE,
-    NOT_REPRODUCED,
-    REPRODUCED,
-    Claim,
-    audit_markdown,
-    load_claims,
-    measure_claims,
-    verdict,
-)
-from mtjax.consistency_report import episodes_of, pair_rows
-from mtjax.measures import (
+from mtjax.analysis.measures import (
     GROUP_FIELDS,
     QUANTITIES,
     Measured,
@@ -32,8 +20,20 @@ from mtjax.measures import (
     select_group,
     threshold,
 )
-from mtjax.stats import anova, cohens_d, cramers_v_gof
-from mtjax.tables import selection_diversity
+from mtjax.analysis.stats import anova, cohens_d, cramers_v_gof
+from mtjax.analysis.tables import selection_diversity
+from mtjax.audit import consistency as cs
+from mtjax.audit.claims import (
+    NOT_COMPARABLE,
+    NOT_REPRODUCED,
+    REPRODUCED,
+    Claim,
+    load_claims,
+    measure_claims,
+    verdict,
+)
+from mtjax.audit.consistency_report import episodes_of, pair_rows
+from mtjax.audit.report import audit_markdown
 
 LEVELS = (0.2, 0.4, 0.6, 0.8, 1.0)
 SETUP, CLAIMS = load_claims()

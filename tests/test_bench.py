@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mtjax.bench import spread
+from benchmarks.bench import spread
 
 
 @pytest.mark.parametrize("n, runs", [(25, 25), (25, 7), (6, 20), (1, 3)])

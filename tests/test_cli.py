@@ -8,7 +8,6 @@ import math
 import os
 import subprocess
 import sys
-import types
 from pathlib import Path
 
 import numpy as np
@@ -17,12 +16,13 @@ import pytest
 from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 
-from mtjax import io, pipeline, report, sweep
-from mtjax.compile_cache import MIN_COMPILE_ENV
-from mtjax.config import CONF_DIR, build_experiments, register_schema
-from mtjax.errors import ConfigError
-from mtjax.study import run_grid
-from mtjax.tables import DEFAULT_KEYS, teacher_columns
+from mtjax.analysis.tables import DEFAULT_KEYS, teacher_columns
+from mtjax.cli import pipeline, report, sweep
+from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
+from mtjax.core.errors import ConfigError
+from mtjax.engine import io
+from mtjax.engine.compile_cache import MIN_COMPILE_ENV
+from mtjax.engine.study import run_grid
 
 EXPS = sorted(p.stem for p in (CONF_DIR / "exp").glob("*.yaml"))
 TINY = [
@@ -180,10 +180,8 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path):
 
 
 def test_report_appends_the_audit_only_when_asked(monkeypatch):
-    fake = types.ModuleType("mtjax.audit")
-    fake.__spec__ = types.SimpleNamespace(name="mtjax.audit")
-    fake.audit_markdown = lambda outdir, runs, summary, stats: "## Claims vs measured"
-    monkeypatch.setitem(sys.modules, "mtjax.audit", fake)
+    fake = lambda outdir, runs, summary, stats: "## Claims vs measured"  # noqa: E731
+    monkeypatch.setattr(report, "audit_markdown", fake)
     monkeypatch.setattr(report, "SECTIONS", (lambda inputs: "# Study",))
     inputs = report.ReportInputs("paper", Path("."), (), None, None, {}, {}, ())
     assert report.build_report(inputs, audit=False) == "# Study\n"
@@ -224,7 +222,7 @@ def figure_names(outdir: Path) -> set[str]:
 
 def cli(*args: str, cwd: Path, **env_vars: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONWARNINGS": "ignore", **env_vars}
-    cmd = [sys.executable, "-m", "mtjax.sweep", *args]
+    cmd = [sys.executable, "-m", "mtjax.cli.sweep", *args]
     return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env, timeout=300)
 
 

@@ -17,10 +17,12 @@ import numpy as np
 import pytest
 
 import mtjax
-from mtjax import env as gw
-from mtjax.execute import experiment_keys, run_block, train_shared
-from mtjax.grid import product, run_keys, stack
-from mtjax.rollout import (
+from mtjax.core import env as gw
+from mtjax.core.selection import credit, select
+from mtjax.core.types import replace
+from mtjax.engine.execute import experiment_keys, run_block
+from mtjax.engine.grid import product, run_keys, stack
+from mtjax.engine.rollout import (
     CONSULT,
     EXPLORE,
     OWN_TIE,
@@ -34,8 +36,7 @@ from mtjax.rollout import (
     episode_goal,
     init_state,
 )
-from mtjax.selection import credit, select
-from mtjax.types import replace
+from mtjax.engine.training import train_shared
 
 
 def reference_episode(key, state: RunState, ep, params, teachers):

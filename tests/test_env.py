@@ -7,7 +7,7 @@ import pytest
 from conftest import assert_share
 
 import mtjax
-from mtjax.env import EnvParams, EnvState
+from mtjax.core.env import EnvParams, EnvState
 
 UP, DOWN, LEFT, RIGHT = range(4)
 

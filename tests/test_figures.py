@@ -5,8 +5,8 @@ import pandas as pd
 import pytest
 from matplotlib.image import imread
 
-from mtjax import figures
-from mtjax.tables import learning_curve, run_table, summary_table
+from mtjax.analysis import figures
+from mtjax.analysis.tables import learning_curve, run_table, summary_table
 
 N_SEEDS, N_EPISODES = 3, 30
 

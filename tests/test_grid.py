@@ -12,8 +12,8 @@ import pytest
 from conftest import DRIFT_SEED, TEACHER_EPISODES, drift_base, drift_teachers
 
 import mtjax
-from mtjax.execute import experiment_keys
-from mtjax.grid import get_axis, run_keys, set_axis, stack
+from mtjax.engine.execute import experiment_keys
+from mtjax.engine.grid import get_axis, run_keys, set_axis, stack
 
 BASE = drift_base()
 PROFILES = mtjax.drift_specialists()
@@ -135,7 +135,7 @@ def test_unknown_axis_raises_key_error_naming_the_known_axes(call):
 
 
 def test_run_grid_rejects_an_unknown_axis_naming_the_known_axes():
-    # run_grid validates before compiling (mtjax.validate: ConfigError, a ValueError).
+    # run_grid validates before compiling (mtjax.engine.validate: ConfigError, a ValueError).
     with pytest.raises((KeyError, ValueError), match="learning_rate") as info:
         mtjax.run_grid(BASE, {"learning_rate": [0.1]}, seeds=1)
     assert all(name in str(info.value) for name in mtjax.AXES)
@@ -247,7 +247,7 @@ def test_run_episodes_traces_once_for_any_first_episode():
         goals=[(0, 1)], height=1, width=2, random_start=False, max_steps=5, n_episodes=30
     )
     advance = jax.jit(chex.assert_max_traces(mtjax.run_episodes, n=1), static_argnums=(4, 5))
-    state = mtjax.rollout.init_state(params, 0)
+    state = mtjax.engine.rollout.init_state(params, 0)
     for first in (0, 10, 20):
         state, _ = advance(jax.random.key(0), state, jnp.int32(first), params, None, 10)
     with pytest.raises(AssertionError):  # a new static chunk length is a new trace

@@ -1,4 +1,4 @@
-"""The compiled engine and the plain NumPy loop (experiments/numpy_loop.py), two independent
+"""The compiled engine and the plain NumPy loop (benchmarks/numpy_loop.py), two independent
 implementations of SPEC.md, agree in distribution on a small grid.
 
 Teachers are trained fresh for every run in both, so runs are independent draws and per-run
@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import load_numpy_loop
 
 import mtjax
+from benchmarks import numpy_loop
 
 Z = 4.0  # two-sided ~6e-5 per comparison under the null: with ~20 comparisons, negligible
 N_RUNS, EPISODES, TEACHER_EPISODES = 16, 120, 300
 
-numpy_loop = load_numpy_loop()
 
 CASES = [("drift", 1.0, 1.0), ("drift", 0.6, 0.6), ("bias", 0.8, 0.8)]
 

@@ -4,9 +4,10 @@ import math
 
 import numpy as np
 import pytest
-from conftest import load_numpy_loop
 
-nl = load_numpy_loop()
+from benchmarks import numpy_loop
+
+nl = numpy_loop
 
 OPT = nl.Options()
 STANDARD = nl.STANDARD

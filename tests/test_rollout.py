@@ -9,7 +9,7 @@ import pytest
 from conftest import drift_teachers
 
 import mtjax
-from mtjax.rollout import draw_noise, episode_goal, init_state
+from mtjax.engine.rollout import draw_noise, episode_goal, init_state
 
 UP, DOWN, LEFT, RIGHT = range(4)
 MOVES = ((-1, 0), (1, 0), (0, -1), (0, 1))

@@ -9,7 +9,7 @@ import pytest
 from scipy import stats as sps
 from statsmodels.stats.multicomp import pairwise_tukeyhsd
 
-from mtjax.stats import (
+from mtjax.analysis.stats import (
     cohens_d,
     contingency,
     cramers_v_gof,

@@ -7,9 +7,9 @@ import pandas as pd
 import pytest
 
 import mtjax
-from mtjax import io
-from mtjax.errors import ConfigError
-from mtjax.stream import block_file, stream_grid
+from mtjax.core.errors import ConfigError
+from mtjax.engine import io
+from mtjax.engine.stream import block_file, stream_grid
 
 BASE = mtjax.bias_run(n_episodes=12)
 AXES = {"rho": [0.3, 1.0]}

@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 from scipy import stats as sps
 
-from mtjax.tables import (
+from mtjax.analysis.tables import (
     config_labels,
     learning_curve,
     moving_average,

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import mtjax
-from mtjax.errors import ConfigError, NumericalError
-from mtjax.validate import check_finite
+from mtjax.core.errors import ConfigError, NumericalError
+from mtjax.engine.validate import check_finite
 
 BASE = dict(seeds=1, teacher_episodes=1)
 

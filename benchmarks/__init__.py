@@ -1,0 +1,1 @@
+"""Benchmarks and the loops mtjax is compared with; run from a checkout, not installed."""

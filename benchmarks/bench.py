@@ -1,0 +1,268 @@
+"""The benchmark: ``python -m benchmarks [--quick] [--devices 1 2] [--numpy-runs 25]``.
+
+For the drift, bias and whole paper studies it prints compile time, run time, episodes and real
+environment steps per second (the sum of episode lengths: steps after an episode ended are not
+counted) and peak memory (the peak resident set size of a fresh process that ran only that
+study), once per device count; then the plain per-step NumPy loop (``benchmarks/numpy_loop.py``)
+on runs of each experiment, one per configuration of its grid (at most ``--numpy-runs``), and
+the ratio of the two per run and per real step, all in this one invocation.
+
+``python -m benchmarks --stream 100000`` instead runs the drift grid with 100,000 runs (4,000
+seeds per configuration) through ``mtjax.stream_grid``, block by block to Parquet files, and
+prints its wall time, steps per second, disk use and peak memory (bounded by one block).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+STUDIES = ("drift", "bias", "paper")
+ROOT = Path(__file__).resolve().parents[1]  # the checkout: ``python -m benchmarks`` runs here
+
+
+def _specs(study: str, seeds: int, episodes: int):
+    from hydra import compose, initialize_config_dir
+
+    from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
+
+    overrides = [
+        f"+exp={study}",
+        f"runs.seeds={seeds}",
+        f"runs.episodes={episodes}",
+        "runs.checkpoint=false",
+    ]
+    register_schema()
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        cfg = compose("config", overrides=overrides)
+    return build_experiments(cfg, tuple(overrides))
+
+
+def child(study: str, devices: int, seeds: int, episodes: int) -> dict:
+    """Runs one study in this (fresh) process and measures it."""
+    from mtjax.engine.devices import use_cpu_cores
+
+    use_cpu_cores(devices)
+    import jax
+
+    from mtjax.cli.pipeline import run_experiment
+
+    out = {"teacher_s": 0.0, "compile_s": 0.0, "run_s": 0.0, "runs": 0, "episodes": 0, "steps": 0}
+    with tempfile.TemporaryDirectory() as tmp:
+        for spec in _specs(study, seeds, episodes):
+            frame, times = run_experiment(spec, Path(tmp))
+            out["teacher_s"] += times.get("teacher_training_s", 0.0)
+            out["compile_s"] += times["compile_s"]
+            out["run_s"] += times["compile_run_s"] - times["compile_s"]
+            out["runs"] += spec.n_configs * spec.seeds
+            out["episodes"] += len(frame)
+            out["steps"] += int(frame["length"].sum())
+    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    out["devices"] = len(jax.devices())
+    return out
+
+
+def measure(study: str, devices: int, seeds: int, episodes: int) -> dict:
+    """:func:`child` in a subprocess, so its peak memory is its own."""
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES")}
+    cmd = [
+        sys.executable,
+        "-m",
+        "benchmarks",
+        "--child",
+        study,
+        "--devices",
+        str(devices),
+        "--seeds",
+        str(seeds),
+        "--episodes",
+        str(episodes),
+    ]
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True, cwd=ROOT)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def spread(n: int, runs: int, rng: np.random.Generator) -> np.ndarray:
+    """``runs`` indices of ``n`` configurations: whole random permutations, then part of one."""
+    order = [rng.permutation(n) for _ in range(-(-runs // n))]
+    return np.concatenate(order)[:runs]
+
+
+def numpy_sample(spec, runs: int, episodes: int, rng: np.random.Generator) -> dict:
+    """Times the NumPy loop on ``runs`` runs at configurations of ``spec``'s grid.
+
+    The configurations are drawn without replacement, and with ``runs`` at least the grid's size
+    every configuration runs (the rest again in a new draw), so the mean time per run estimates
+    the whole grid's: a run's length depends on its configuration (low ρ·ω runs learn slowly).
+    """
+    from benchmarks import numpy_loop as loop
+
+    experiment = (
+        "baseline"
+        if spec.teachers is None
+        else ("bias" if spec.base.selection.rule == "cumulative" else "drift")
+    )
+    teacher_q = (
+        None
+        if experiment == "baseline"
+        else loop.train_teachers(experiment, np.random.default_rng(0), spec.teacher_episodes)
+    )
+    configs = (
+        [dict(rho=0.0, omega=0.0, sigma=0.0)]
+        if not spec.axes
+        else [
+            dict(rho=r, omega=o, sigma=s)
+            for r in spec.axes["rho"]
+            for o in spec.axes["omega"]
+            for s in spec.axes["sigma"]
+        ]
+    )
+    seconds, steps = 0.0, 0
+    for k, i in enumerate(spread(len(configs), runs, rng)):
+        start = time.perf_counter()
+        out = loop.run_student(
+            np.random.default_rng(k),  # a configuration drawn twice runs with another seed
+            teacher_q,
+            experiment=experiment,
+            episodes=episodes,
+            **configs[i],
+        )
+        seconds += time.perf_counter() - start
+        steps += int(out["length"].sum())
+    return {"s_per_run": seconds / runs, "s_per_step": seconds / steps}
+
+
+def machine() -> str:
+    import jax
+
+    cpu = platform.processor() or platform.machine()
+    with open("/proc/cpuinfo") as f:
+        names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
+    cpu = names[0] if names else cpu
+    return (
+        f"{cpu}; {os.cpu_count()} cores; JAX {jax.__version__} "
+        f"({jax.default_backend()}); Python {platform.python_version()}"
+    )
+
+
+def stream(runs: int, out: str, block: int, episodes: int) -> dict:
+    """The drift study's grid with ``runs`` runs, streamed block by block to ``out``.
+
+    The grid is ``+exp=drift`` with as many seeds per configuration as ``runs`` needs. Returns
+    the wall time, the real steps, the block files and the peak RSS, which one block bounds
+    whatever ``runs`` is. A second call with the same ``out`` resumes.
+    """
+    from mtjax.engine.devices import use_cpu_cores
+
+    use_cpu_cores()
+    import jax
+
+    from mtjax.engine.stream import stream_grid
+
+    spec = _specs("drift", 1, episodes)[0]
+    start = time.perf_counter()
+    streamed = stream_grid(
+        spec.base,
+        spec.axes,
+        out=out,
+        seeds=-(-runs // spec.n_configs),
+        seed=spec.seed,
+        teachers=spec.teachers,
+        teacher_episodes=spec.teacher_episodes,
+        block=block,
+        chunk=min(episodes, 100),
+        progress=None,
+    )
+    wall = time.perf_counter() - start
+    return {
+        "runs": int(streamed.finite.size),
+        "finite": int(streamed.finite.sum()),
+        "blocks": len(streamed.files),
+        "disk_mb": sum(f.stat().st_size for f in streamed.files) / 2**20,
+        "steps": streamed.steps,
+        "wall_s": wall,
+        "steps_per_s": streamed.steps / wall,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "devices": len(jax.devices()),
+    }
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="5 seeds × 200 episodes")
+    ap.add_argument("--seeds", type=int, default=50)
+    ap.add_argument("--episodes", type=int, default=1000)
+    ap.add_argument("--devices", type=int, nargs="+", default=[1, os.cpu_count() or 1])
+    ap.add_argument(
+        "--numpy-runs", type=int, default=25, help="NumPy-loop runs per experiment (drift grid: 25)"
+    )
+    ap.add_argument("--studies", nargs="+", default=list(STUDIES), choices=STUDIES)
+    ap.add_argument("--child", choices=STUDIES, help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--stream", type=int, metavar="RUNS", help="only stream a drift grid of RUNS runs to disk"
+    )
+    ap.add_argument("--out", default="bench_stream", help="--stream's output directory")
+    ap.add_argument("--block", type=int, default=1250, help="runs per block with --stream")
+    args = ap.parse_args(argv)
+    if args.stream:
+        print(json.dumps(stream(args.stream, args.out, args.block, args.episodes)))
+        return
+    if args.quick:
+        args.seeds, args.episodes = 5, 200
+    if args.child:
+        print(json.dumps(child(args.child, args.devices[0], args.seeds, args.episodes)))
+        return
+    print(f"machine: {machine()}")
+    print(f"scale: {args.seeds} seeds per configuration × {args.episodes} episodes\n")
+    rows, rng = {}, np.random.default_rng(0)
+    head = (
+        f"{'study':<7} {'dev':>3} {'runs':>6} {'teach s':>8} {'compile s':>9} {'run s':>7} "
+        f"{'episodes/s':>11} {'steps/s':>11} {'peak MB':>8}"
+    )
+    print(head)
+    for study in args.studies:
+        for d in dict.fromkeys(args.devices):
+            m = rows[study, d] = measure(study, d, args.seeds, args.episodes)
+            print(
+                f"{study:<7} {m['devices']:>3} {m['runs']:>6} {m['teacher_s']:>8.2f} "
+                f"{m['compile_s']:>9.2f} {m['run_s']:>7.2f} {m['episodes'] / m['run_s']:>11,.0f}"
+                f" {m['steps'] / m['run_s']:>11,.0f} {m['peak_rss_mb']:>8.0f}",
+                flush=True,
+            )
+    print(
+        f"\nNumPy loop, {args.numpy_runs} runs per experiment spread over its grid's "
+        "configurations (teacher training excluded):"
+    )
+    print(
+        f"{'study':<7} {'dev':>3} {'numpy s/run':>11} {'mtjax s/run':>11} {'per run':>8} "
+        f"{'numpy µs/step':>13} {'mtjax µs/step':>13} {'per step':>8}"
+    )
+    for study in args.studies:
+        specs = _specs(study, args.seeds, args.episodes)
+        samples = [(s, numpy_sample(s, args.numpy_runs, args.episodes, rng)) for s in specs]
+        n_runs = sum(s.n_configs * s.seeds for s, _ in samples)
+        np_run = sum(x["s_per_run"] * s.n_configs * s.seeds for s, x in samples) / n_runs
+        np_step = float(np.mean([x["s_per_step"] for _, x in samples]))
+        for d in dict.fromkeys(args.devices):
+            m = rows[study, d]
+            jx_run, jx_step = m["run_s"] / m["runs"], m["run_s"] / m["steps"]
+            print(
+                f"{study:<7} {m['devices']:>3} {np_run:>11.4f} {jx_run:>11.5f} "
+                f"{np_run / jx_run:>7.0f}× {np_step * 1e6:>13.2f} {jx_step * 1e6:>13.3f} "
+                f"{np_step / jx_step:>7.0f}×",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()

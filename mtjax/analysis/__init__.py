@@ -1,0 +1,1 @@
+"""Tables, statistics and figures of finished runs (pandas frames in, numbers and PNGs out)."""

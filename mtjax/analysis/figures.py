@@ -1,0 +1,346 @@
+"""The paper's figures from the tidy tables, one function per figure, each writing a PNG.
+
+Figures are built on :class:`matplotlib.figure.Figure` directly, so no pyplot state and no GUI
+backend is involved. Colours are the Okabe-Ito palette (colour-blind safe) and ``cividis`` for
+the heatmap. Each function takes frames from :mod:`mtjax.analysis.tables` and an output
+path, and returns the path written.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from mtjax.analysis.tables import DEFAULT_KEYS, config_labels, moving_average, teacher_columns
+
+DPI = 150
+OKABE_ITO = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442")
+ROLE_COLOURS = {"best": "#009E73", "medium": "#E69F00", "worst": "#D55E00"}
+BIAS_TEACHERS = ("high reward", "low penalty", "balanced", "high penalty", "conservative")
+SYMBOLS = {"rho": "ρ", "omega": "ω"}
+MAX_DRIFT_LINES = 30
+
+
+def teacher_names(n: int, experiment: str = "") -> list[str]:
+    """Display names of ``n`` teachers: the bias profiles' names when ``n == 5`` in ``bias``."""
+    if experiment == "bias" and n == len(BIAS_TEACHERS):
+        return [f"T{i} {name}" for i, name in enumerate(BIAS_TEACHERS)]
+    return [f"T{i}" for i in range(n)]
+
+
+def _figure(ncols: int = 1, nrows: int = 1, size: tuple[float, float] = (7.0, 4.5)):
+    fig = Figure(figsize=size, layout="constrained")
+    return fig, fig.subplots(nrows, ncols, squeeze=False).ravel()
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI)
+    return path
+
+
+def _of(df: pd.DataFrame, experiment: str) -> pd.DataFrame:
+    return df[df["experiment"] == experiment] if "experiment" in df else df
+
+
+def _matches(df: pd.DataFrame, config: Mapping[str, object]) -> pd.Series:
+    """Rows whose key columns equal ``config`` (floats compared with a tolerance)."""
+    mask = pd.Series(True, index=df.index)
+    for key, value in ((k, v) for k, v in config.items() if k in df):
+        numeric = isinstance(value, (int, float, np.number)) and df[key].dtype.kind in "iuf"
+        mask &= np.isclose(df[key].astype(float), value) if numeric else df[key] == value
+    return mask
+
+
+def _config_text(config: Mapping[str, object]) -> str:
+    return ", ".join(f"{SYMBOLS[k]}={v:g}" for k, v in config.items() if k in SYMBOLS)
+
+
+def _mark_drifts(ax, stop: int, tau: int | None) -> None:
+    """Drift events before ``stop`` as light lines when few, else as ticks along the top edge."""
+    events = np.arange(tau, stop, tau) if tau and tau > 0 else np.array([])
+    label = f"drift event (every {tau} episodes)"
+    if 0 < events.size <= MAX_DRIFT_LINES:
+        for i, x in enumerate(events):
+            ax.axvline(x, color="grey", lw=0.8, alpha=0.5, ls=":", label=None if i else label)
+    elif events.size:
+        ax.vlines(events, 0.96, 1.0, transform=ax.get_xaxis_transform(), color="grey", lw=0.6)
+        ax.plot([], [], color="grey", lw=0.6, label=label + ", ticks at top")
+
+
+def _curve(curves: pd.DataFrame, mask: pd.Series | None = None) -> pd.DataFrame:
+    """One configuration's curve, by episode (averaged if several rows share an episode)."""
+    cols = ["mean_return", "return_lo", "return_hi", "success_rate", "success_lo", "success_hi"]
+    rows = curves if mask is None else curves[mask]
+    return rows.groupby("episode")[cols].mean().sort_index()
+
+
+def _smoothing(curves: pd.DataFrame, window: int) -> str:
+    """How a plotted curve was smoothed, for titles."""
+    own = int(curves["window"].max()) if "window" in curves and len(curves) else 1
+    w = window if window > 1 else own
+    return f"{w}-episode moving average" if w > 1 else "per episode"
+
+
+def _line(ax, curve: pd.DataFrame, name: str, window: int, colour: str, label: str, **kw) -> None:
+    """The seed mean of ``name`` ("return" or "success", in %); with its 95% CI band only when
+    it is drawn as given (``window <= 1``), since smoothing the bounds would not give a CI."""
+    mean = "mean_return" if name == "return" else "success_rate"
+    scale = 100.0 if name == "success" else 1.0
+    x, y = curve.index.to_numpy(), moving_average(curve[mean].to_numpy(), window) * scale
+    ax.plot(x, y, color=colour, lw=1.4, label=label, **kw)
+    if window <= 1:
+        lo, hi = curve[f"{name}_lo"] * scale, curve[f"{name}_hi"] * scale
+        ax.fill_between(x, lo, hi, color=colour, alpha=0.2, lw=0)
+
+
+def selection_distribution(
+    data: pd.DataFrame,
+    path: str | Path,
+    experiment: str = "bias",
+    profiles: Mapping[str, Sequence[float]] | None = None,
+) -> Path:
+    """Bar chart of each teacher's selection share (% of advised steps) in one experiment.
+
+    Args:
+        data: Run table or summary table (both carry the ``advised_T*`` totals).
+        path: PNG to write.
+        experiment: Experiment to show.
+        profiles: Optional reward parameters per teacher, shown in the legend.
+
+    Returns:
+        The path written.
+    """
+    df = _of(data, experiment)
+    counts = df[teacher_columns(df)].sum().to_numpy(dtype=float)
+    total = counts.sum()
+    shares = 100 * counts / total if total > 0 else np.zeros_like(counts)
+    names = teacher_names(counts.size, experiment)
+    n_runs = int(df["n_runs"].sum()) if "n_runs" in df else len(df)
+    fig, (ax,) = _figure()
+    colours = [OKABE_ITO[i % len(OKABE_ITO)] for i in range(counts.size)]
+    bars = ax.bar(names, shares, color=colours, edgecolor="black", lw=0.6)
+    ax.bar_label(bars, labels=[f"{s:.2f}%" for s in shares], padding=2)
+    params = {k: v for k, v in (profiles or {}).items() if len(v) == counts.size}
+    for i, bar in enumerate(bars):
+        bar.set_label(", ".join([names[i], *(f"{k}={v[i]:g}" for k, v in params.items())]))
+    ax.set_ylim(0, max(shares.max(), 1.0) * 1.15)
+    ax.set_xlabel("teacher")
+    ax.set_ylabel("selection share (% of advised steps)")
+    ax.set_title(
+        f"Teacher selection, {experiment} experiment\n{n_runs} runs, {total:,.0f} advised steps"
+    )
+    ax.tick_params(axis="x", labelsize=8)
+    ax.legend(fontsize=8, loc="upper left")
+    return _save(fig, path)
+
+
+def baseline_curve(
+    curves: pd.DataFrame,
+    path: str | Path,
+    drift_interval: int | None = 10,
+    window: int = 20,
+    experiment: str = "baseline",
+) -> Path:
+    """Learning curve of Q-learning without teachers under drift: return and success rate.
+
+    Args:
+        curves: Output of :func:`mtjax.analysis.tables.learning_curve`.
+        path: PNG to write.
+        drift_interval: τ, for marking drift events (``None``: no marks).
+        window: Moving average applied to the seed mean here; with ``1`` the curves are drawn
+            as given, with their 95% CI across seeds (smooth them in ``learning_curve`` then).
+        experiment: Experiment holding the baseline runs.
+
+    Returns:
+        The path written.
+    """
+    rows = _of(curves, experiment)
+    curve = _curve(rows)
+    n_seeds = int(rows["n_seeds"].max()) if len(rows) else 0
+    label = f"mean of {n_seeds} seeds" + (", 95% CI" if window <= 1 else "")
+    fig, axes = _figure(nrows=2, size=(8.0, 6.0))
+    ylabels = {"return": "mean return per episode", "success": "success rate (%)"}
+    for ax, (name, ylabel) in zip(axes, ylabels.items(), strict=True):
+        _line(ax, curve, name, window, OKABE_ITO[0], label)
+        _mark_drifts(ax, int(curve.index.max()) + 1 if len(curve) else 0, drift_interval)
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize=8, loc="best")
+    axes[1].set_xlabel("episode")
+    axes[0].set_title(f"Q-learning without teachers under drift ({_smoothing(rows, window)})")
+    return _save(fig, path)
+
+
+def heatmap(summary: pd.DataFrame, path: str | Path, experiment: str = "drift") -> Path:
+    """ρ × ω heatmap of mean return with annotated cells and the zero-return contour.
+
+    Args:
+        summary: Output of :func:`mtjax.analysis.tables.summary_table`; rows sharing (ρ, ω)
+            are averaged.
+        path: PNG to write.
+        experiment: Experiment to show.
+
+    Returns:
+        The path written.
+
+    Raises:
+        ValueError: If the experiment has no (ρ, ω) rows.
+    """
+    grid = _of(summary, experiment).pivot_table(index="rho", columns="omega", values="mean_return")
+    z = grid.to_numpy(dtype=float)
+    if not np.isfinite(z).any():
+        raise ValueError(f"no mean returns of experiment {experiment!r}")
+    fig, (ax,) = _figure(size=(6.5, 5.6))
+    image = ax.imshow(z, origin="lower", cmap="cividis", aspect="auto")
+    lo, hi = np.nanmin(z), np.nanmax(z)
+    text = {"ha": "center", "va": "center", "fontsize": 8}
+    for (i, j), v in np.ndenumerate(z):
+        if np.isfinite(v):
+            ax.text(j, i, f"{v:.2f}", color="white" if v < (lo + hi) / 2 else "black", **text)
+    if min(z.shape) >= 2 and lo < 0 < hi:
+        ax.contour(np.ma.masked_invalid(z), levels=[0.0], colors="black", linewidths=2)
+        zero = Line2D([], [], color="black", lw=2, label="zero return (success boundary)")
+        fig.legend(handles=[zero], loc="outside lower center", fontsize=8)
+    ax.set_xticks(range(z.shape[1]), [f"{v:g}" for v in grid.columns])
+    ax.set_yticks(range(z.shape[0]), [f"{v:g}" for v in grid.index])
+    ax.set_xlabel("advice accuracy ω")
+    ax.set_ylabel("teacher availability ρ")
+    ax.set_title(f"Mean return per episode, {experiment} experiment")
+    fig.colorbar(image, ax=ax, label="mean return per episode (mean over runs)")
+    return _save(fig, path)
+
+
+def trajectories(
+    curves: pd.DataFrame,
+    path: str | Path,
+    configs: Mapping[str, Mapping[str, object]],
+    drift_interval: int | None = 10,
+    window: int = 20,
+    zoom: int = 50,
+    experiment: str = "drift",
+    baseline: str = "baseline",
+) -> Path:
+    """Learning curves of chosen configurations against the baseline, whole run and a zoom.
+
+    Args:
+        curves: Output of :func:`mtjax.analysis.tables.learning_curve` (unsmoothed).
+        path: PNG to write.
+        configs: Role to key values, e.g. from :func:`pick_best_medium_worst`.
+        drift_interval: τ, for marking drift events in the zoom (``None``: no marks).
+        window: Moving-average window of the whole-run panel.
+        zoom: Number of first episodes shown as given (with CI and drift events) on the right.
+        experiment: Experiment of the configurations.
+        baseline: Experiment drawn dashed as the reference.
+
+    Returns:
+        The path written.
+    """
+    exp, base = _of(curves, experiment), _of(curves, baseline)
+    lines = [
+        (f"{role} ({_config_text(c)})", _curve(exp, _matches(exp, c)), ROLE_COLOURS.get(role), "-")
+        for role, c in configs.items()
+    ]
+    if len(base):
+        lines.append(("baseline (no teachers)", _curve(base), "black", "--"))
+    zoom = min(zoom, int(curves["episode"].max()) + 1 if len(curves) else 0)
+    fig, (whole, first) = _figure(ncols=2, size=(12.0, 4.6))
+    for k, (label, curve, colour, ls) in enumerate(lines):
+        colour = colour or OKABE_ITO[k % len(OKABE_ITO)]
+        _line(whole, curve, "return", window, colour, label, ls=ls)
+        _line(first, curve[curve.index < zoom], "return", 1, colour, label, ls=ls)
+    _mark_drifts(first, zoom, drift_interval)
+    whole.set_title(f"Whole run ({_smoothing(exp, window)})")
+    first.set_title(f"First {zoom} episodes ({_smoothing(exp, 1)}, 95% CI)")
+    for ax in (whole, first):
+        ax.set_xlabel("episode")
+        ax.set_ylabel("mean return per episode")
+    handles = first.get_legend_handles_labels()[0]
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
+    fig.suptitle(f"Learning under drift: {experiment} configurations vs baseline")
+    return _save(fig, path)
+
+
+def sigma_sweep(
+    summary: pd.DataFrame,
+    path: str | Path,
+    experiment: str = "uncertainty",
+    keys: Sequence[str] = DEFAULT_KEYS,
+) -> Path:
+    """Mean return and success rate against goal-perception noise σ, ± 1 SD across runs.
+
+    Args:
+        summary: Output of :func:`mtjax.analysis.tables.summary_table`.
+        path: PNG to write.
+        experiment: Experiment sweeping σ.
+        keys: Configuration keys; one line per combination of the keys other than σ.
+
+    Returns:
+        The path written.
+    """
+    df = _of(summary, experiment).sort_values("sigma")
+    groups = config_labels(df, [k for k in keys if k != "sigma"])
+    fig, (ret, succ) = _figure(ncols=2, size=(11.0, 4.4))
+    panels = ((ret, "mean_return", "std_return", 1.0), (succ, "success_rate", "std_success", 100.0))
+    for k, (label, g) in enumerate(df.groupby(groups, sort=True)):
+        name = "mean ± 1 SD across runs" + ("" if label == "all" else f" ({label})")
+        for ax, mean, std, scale in panels:
+            style = {"color": OKABE_ITO[k % len(OKABE_ITO)], "marker": "o", "capsize": 3}
+            ax.errorbar(g["sigma"], scale * g[mean], yerr=scale * g[std], label=name, **style)
+    ret.set_ylabel("mean return per episode")
+    succ.set_ylabel("success rate (%)")
+    for ax, what in ((ret, "Mean return"), (succ, "Success rate")):
+        ax.set_xlabel("goal-perception noise σ (grid cells)")
+        ax.set_title(f"{what} vs σ, {experiment} experiment")
+        ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def pick_best_medium_worst(
+    summary: pd.DataFrame,
+    experiment: str = "drift",
+    keys: Sequence[str] = DEFAULT_KEYS,
+    medium: Mapping[str, float] | None = None,
+) -> dict[str, dict]:
+    """Best, a medium and the worst configuration of an experiment, by mean return.
+
+    Best has the highest ``mean_return`` and worst the lowest. Medium is the configuration
+    matching ``medium`` (default ρ = ω = 0.6, the paper's choice) if the experiment has it,
+    otherwise the one closest to the median of the mean returns among the rest (ties: first).
+
+    Args:
+        summary: Output of :func:`mtjax.analysis.tables.summary_table`.
+        experiment: Experiment to choose from.
+        keys: Configuration keys to report.
+        medium: Key values preferred for the medium configuration (``{}``: median rule only).
+
+    Returns:
+        ``{"best": {...}, "medium": {...}, "worst": {...}}``, each the key values (without
+        ``experiment``) of that configuration.
+
+    Raises:
+        ValueError: If the experiment has no rows.
+    """
+    df = _of(summary, experiment).reset_index(drop=True)
+    if df.empty:
+        raise ValueError(f"no configurations of experiment {experiment!r}")
+    medium = {"rho": 0.6, "omega": 0.6} if medium is None else medium
+    best, worst = int(df["mean_return"].idxmax()), int(df["mean_return"].idxmin())
+    usable = bool(medium) and all(k in df for k in medium)
+    preferred = _matches(df, medium) if usable else pd.Series(False, index=df.index)
+    if preferred.any():
+        mid = int(preferred.idxmax())
+    else:
+        rest = df.drop(index=[best, worst]) if len(df) > 2 else df
+        mid = int((rest["mean_return"] - df["mean_return"].median()).abs().idxmin())
+    cols = [k for k in keys if k in df and k != "experiment"]
+    plain = df[cols].astype(object)  # numpy scalars -> Python values
+    return {
+        role: plain.loc[i].to_dict()
+        for role, i in (("best", best), ("medium", mid), ("worst", worst))
+    }

@@ -1,0 +1,221 @@
+"""The study's figures and ``report.md``: summary tables, key statistics and figures, linked.
+
+The report is a sequence of sections, each a function ``(ReportInputs) -> str`` in
+:data:`SECTIONS`; :func:`build_report` joins them. With ``audit=True`` (``report.audit`` in the
+config, set by ``exp=paper``) it appends ``mtjax.audit.report.audit_markdown(outdir, runs, summary,
+stats)`` when that module exists.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import NamedTuple
+
+import pandas as pd
+
+from mtjax.analysis import figures as fig
+from mtjax.analysis.stats import BASELINE
+from mtjax.analysis.tables import (
+    DEFAULT_KEYS,
+    SHARE_PREFIX,
+    config_labels,
+    learning_curve,
+    teacher_columns,
+)
+from mtjax.audit.report import audit_markdown
+from mtjax.cli.config import ExperimentSpec
+from mtjax.engine.io import write_with
+
+LEGEND_PARAMETERS = ("r_goal", "r_step")  # teacher rewards named in the selection figure
+
+
+class ReportInputs(NamedTuple):
+    name: str  # the study
+    outdir: Path
+    specs: tuple[ExperimentSpec, ...]
+    runs: pd.DataFrame
+    summary: pd.DataFrame
+    stats: dict
+    meta: dict
+    figures: tuple[Path, ...]  # written PNGs, under outdir / "figures"
+
+
+def _grid(spec: ExperimentSpec, axis: str) -> int:
+    return len(spec.axes.get(axis, ()))
+
+
+def _figure_plan(spec: ExperimentSpec, baseline: str | None) -> list[tuple[str, Callable]]:
+    """``(file stem, draw(path, curves, summary, runs))`` of each figure the experiment has data
+    for; ``curves`` is its learning curve (with the baseline's) or None where none is needed."""
+    name, plan = spec.name, []
+    rewards = spec.reward_parameters() if spec.uses_scores else None
+    profiles = {k: rewards[k] for k in LEGEND_PARAMETERS} if rewards else None
+    if spec.teachers is not None and spec.teachers.n_teachers >= 2:
+        plan.append(
+            ("selection", lambda p, c, s, r: fig.selection_distribution(r, p, name, profiles))
+        )
+    if _grid(spec, "rho") >= 2 and _grid(spec, "omega") >= 2:
+        plan.append(("heatmap", lambda p, c, s, r: fig.heatmap(s, p, name)))
+        if spec.drifts:
+            tau = spec.constants["drift_interval"]
+
+            def draw(p, c, s, r):
+                best = fig.pick_best_medium_worst(s, name)
+                return fig.trajectories(c, p, best, tau, experiment=name, baseline=baseline or "")
+
+            plan.append(("trajectories", draw))
+    if spec.teachers is None and spec.drifts:
+        tau = spec.constants["drift_interval"]
+        plan.append(("baseline_curve", lambda p, c, s, r: fig.baseline_curve(c, p, tau, 20, name)))
+    if _grid(spec, "sigma") >= 2 and spec.base.selection.rule == "goal":  # σ blurs goal rule only
+        plan.append(("sigma", lambda p, c, s, r: fig.sigma_sweep(s, p, name)))
+    return plan
+
+
+def _needs_curves(stem: str) -> bool:
+    return stem in ("trajectories", "baseline_curve")
+
+
+def draw_figures(
+    outdir: Path,
+    specs: tuple[ExperimentSpec, ...],
+    episodes: pd.DataFrame,
+    runs: pd.DataFrame,
+    summary: pd.DataFrame,
+) -> list[Path]:
+    """Writes ``outdir/figures/<figure>_<experiment>.png`` for every figure whose data exists.
+
+    Returns:
+      The paths written, in experiment order.
+    """
+    baseline = BASELINE if any(s.name == BASELINE for s in specs) else None
+    plans = {s.name: _figure_plan(s, baseline) for s in specs}
+    wanted = {n for n, plan in plans.items() if any(_needs_curves(stem) for stem, _ in plan)}
+    if wanted and baseline is not None:
+        wanted.add(baseline)
+    rows = episodes[episodes["experiment"].isin(wanted)]
+    curves = learning_curve(rows) if len(rows) else None
+    paths = []
+    for name, plan in plans.items():
+        for stem, draw in plan:
+            path = outdir / "figures" / f"{stem}_{name}.png"
+            paths.append(write_with(path, lambda p, d=draw: d(p, curves, summary, runs)))
+    return paths
+
+
+def _cell(value: object) -> str:
+    if isinstance(value, float):
+        return "" if math.isnan(value) else f"{value:.3g}" if abs(value) < 1e-3 else f"{value:.3f}"
+    return str(value).replace("|", "\\|")
+
+
+def markdown_table(frame: pd.DataFrame) -> str:
+    """A GitHub-flavoured markdown table of ``frame`` (floats to 3 decimals, NaN empty)."""
+    head = "| " + " | ".join(map(str, frame.columns)) + " |"
+    rule = "|" + "|".join("---" for _ in frame.columns) + "|"
+    body = ["| " + " | ".join(_cell(v) for v in row) + " |" for row in frame.itertuples(False)]
+    return "\n".join([head, rule, *body])
+
+
+def _experiments(inputs: ReportInputs) -> str:
+    rows = []
+    for s in inputs.specs:
+        times = inputs.meta["experiments"][s.name]
+        rows.append(
+            {
+                "experiment": s.name,
+                "selection": s.base.selection.rule if s.teachers is not None else "(no teachers)",
+                "teachers": s.teachers.n_teachers if s.teachers is not None else 0,
+                "configurations": s.n_configs,
+                "seeds": s.seeds,
+                "episodes": s.base.n_episodes,
+                "drift every": s.constants["drift_interval"] or "no drift",
+                "compile + run (s)": f"{times['compile_run_s']:.1f}",
+            }
+        )
+    lines = [f"# Study `{inputs.name}`", "", f"Outputs in `{inputs.outdir}`.", ""]
+    return "\n".join([*lines, markdown_table(pd.DataFrame(rows))])
+
+
+def _summary_of(inputs: ReportInputs, name: str) -> pd.DataFrame:
+    rows = inputs.summary[inputs.summary["experiment"] == name]
+    shares = [c for c in teacher_columns(rows, SHARE_PREFIX) if rows[c].notna().any()]
+    cols = ["n_runs", "mean_return", "std_return", "success_rate", "std_success", "mean_length"]
+    cols += ["advised_share", *shares, "recovery_episodes"]
+    table = rows[[c for c in cols if c in rows and rows[c].notna().any()]]
+    return pd.concat([config_labels(rows).rename("configuration"), table], axis=1)
+
+
+def _p(p: float | None) -> str:
+    if p is None:
+        return "p undefined"
+    return "p < 0.001" if p < 0.001 else f"p = {p:.3f}"
+
+
+def _stats_lines(stats: dict | None) -> list[str]:
+    if not stats:
+        return []
+    lines = []
+    if stats.get("anova"):
+        terms = ", ".join(
+            f"{k}: F={v['F']:.2f}, {_p(v['p'])}, η²={v['eta_sq']:.3f}"
+            for k, v in stats["anova"].items()
+            if k != "residual" and v.get("F") is not None
+        )
+        lines.append(f"- Two-way ANOVA of per-run mean return: {terms}")
+    if stats.get("tukey"):
+        n_sig = sum(p["reject"] for p in stats["tukey"])
+        lines.append(f"- Tukey HSD: {n_sig} of {len(stats['tukey'])} pairs differ (α = 0.05)")
+    if stats.get("cohens_d") and stats["cohens_d"].get("d") is not None:
+        d = stats["cohens_d"]
+        lines.append(f"- Best ({d['config']['label']}) vs baseline: d={d['d']:.2f}, {_p(d['p'])}")
+    if stats.get("selection"):
+        sel = stats["selection"]
+        shares = ", ".join(f"{k} {100 * v:.1f}%" for k, v in sel["shares"].items())
+        g = sel["gof"]
+        lines.append(f"- Selection shares: {shares}; χ²={g['chi2']:.1f}, V={g['cramers_v']:.3f}")
+    for param, r in (stats.get("pearson") or {}).items():
+        if r.get("r") is not None:
+            lines.append(f"- Pearson r({param}, share) = {r['r']:.3f} ({_p(r['p'])})")
+    return lines
+
+
+def _results(inputs: ReportInputs) -> str:
+    parts = []
+    for s in inputs.specs:
+        pics = [p for p in inputs.figures if p.stem.endswith(f"_{s.name}")]
+        links = [f"![{p.stem}](figures/{p.name})" for p in pics]
+        stats = _stats_lines(inputs.stats.get(s.name))
+        table = markdown_table(_summary_of(inputs, s.name))
+        parts.append("\n".join([f"## {s.name}", "", table, "", *stats, "", *links]).rstrip())
+    return "\n\n".join(parts)
+
+
+def _timings(inputs: ReportInputs) -> str:
+    wall = pd.DataFrame([{k: f"{v:.1f}" for k, v in inputs.meta["wall_s"].items()}])
+    return "## Wall times (s)\n\n" + markdown_table(wall)
+
+
+def _files(inputs: ReportInputs) -> str:
+    names = ["episodes.parquet", "runs.csv", "summary.csv", "stats.json", "config.yaml"]
+    keys = ", ".join(k for k in DEFAULT_KEYS)
+    items = [f"- [{n}]({n})" for n in [*names, "meta.json"]]
+    return "\n".join(["## Files", "", f"Rows are keyed by {keys} and seed.", "", *items])
+
+
+SECTIONS: tuple[Callable[[ReportInputs], str], ...] = (_experiments, _results, _timings, _files)
+
+
+def audit_section(inputs: ReportInputs) -> str:
+    """:func:`mtjax.audit.report.audit_markdown` of the study's runs."""
+    return audit_markdown(inputs.outdir, inputs.runs, inputs.summary, inputs.stats)
+
+
+def build_report(inputs: ReportInputs, audit: bool = False) -> str:
+    """The markdown of ``report.md``: every section of :data:`SECTIONS`, then the audit."""
+    sections = [section(inputs) for section in SECTIONS]
+    if audit:
+        sections.append(audit_section(inputs))
+    return "\n\n".join(s for s in sections if s) + "\n"

@@ -1,0 +1,404 @@
+"""Running a stack of runs as one compiled program: blocks of runs, chunks of episodes, devices.
+
+The run axis is split into blocks (bounded memory for any number of runs) and sharded over the
+local devices with a one-axis mesh; episodes advance in chunks (progress, checkpoints) through one
+compiled ``advance`` whose chunk length is static and whose first episode is traced, so nothing
+recompiles between chunks or blocks of the same size.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from mtjax.core.teachers import Teachers
+from mtjax.core.types import PRNGKey
+from mtjax.engine.rollout import (
+    EpisodeMetrics,
+    RunParams,
+    RunState,
+    goal_noise_needed,
+    init_state,
+    play_init,
+    play_result,
+    play_step,
+    stretch_table,
+    teacher_lookup,
+)
+
+
+class Progress(NamedTuple):
+    """Where a block stands after a chunk: what a checkpoint must hold to resume.
+
+    ``metrics`` holds the episodes of the latest chunk only, ``[next_episode - len, next_episode)``,
+    so saving progress after each chunk costs that chunk, not the whole history.
+    """
+
+    block: int  # index of the block of runs
+    next_episode: int  # episodes done in this block
+    state: RunState  # leading (block_runs,) axis, on the host
+    metrics: EpisodeMetrics  # (block_runs, chunk, ...) on the host: the latest chunk
+
+
+def run_mesh(devices=None) -> Mesh:
+    """A one-axis mesh ``("runs",)`` over ``devices`` (default: all local devices)."""
+    devices = jax.local_devices() if devices is None else devices
+    return Mesh(np.asarray(devices), ("runs",))
+
+
+def experiment_keys(seed: int) -> tuple[PRNGKey, PRNGKey]:
+    """``(runs_root, teachers_root)``: independent roots of run keys and shared teachers."""
+    runs_root, teachers_root = jax.random.split(jax.random.key(seed))
+    return runs_root, teachers_root
+
+
+GROUP = 50  # runs that step together until the slowest of them finishes its stretch
+STRETCH = 100  # at most this many episodes per step loop (see play_stretches)
+
+
+def play_lanes(state, tables, *, params, teachers, lookup, goal_noise: bool, per_run: bool):
+    """Plays a batch of runs (leading lane axis) to the end of their tables, in one loop.
+
+    The loop runs while any lane still plays; finished lanes idle (``advance`` leaves them
+    unchanged). Its predicate is one flag for the batch, so, unlike ``vmap`` of the one-run
+    loop, no lane's carry is re-selected every step.
+    """
+    t_axis = 0 if per_run else None
+    step = jax.vmap(
+        functools.partial(play_step, goal_noise=goal_noise), in_axes=(0, 0, 0, t_axis, t_axis)
+    )
+    init = jax.vmap(functools.partial(play_init, goal_noise=goal_noise), in_axes=(0, 0, 0, t_axis))
+    carry = jax.lax.while_loop(
+        lambda c: jnp.min(c.ep) < tables.shape[1],  # a lane still plays
+        lambda c: step(c, tables, params, teachers, lookup),
+        init(state, tables, params, teachers),
+    )
+    return jax.vmap(play_result)(carry)
+
+
+def play_stretches(state, tables, params, teachers, lookup, *, stretch: int, **kw):
+    """:func:`play_lanes` over consecutive stretches of at most ``stretch`` episodes.
+
+    Keeps the tables and metric buffers that a step reads and writes small. Longer stretches
+    leave fewer lanes idle but make every step dearer (50 lanes, 300 episodes: 1.06 lane-steps
+    per real step instead of 1.10, 75 ns per lane-step instead of 70), and past a few hundred KB
+    XLA on CPU splits a step's gathers and scatters across threads (docs/PERFORMANCE.md).
+    """
+    n = tables.shape[1]
+    size = _stretch_size(n, stretch)
+    k, rest = divmod(n, size)
+    play = functools.partial(play_lanes, params=params, teachers=teachers, lookup=lookup, **kw)
+    parts = []
+    if k:
+        split = tables[:, : k * size].reshape(tables.shape[0], k, size, tables.shape[2])
+        state, metrics = jax.lax.scan(lambda s, tb: play(s, tb), state, split.swapaxes(0, 1))
+        parts.append(jax.tree.map(_merge_stretches, metrics))
+    if rest:
+        state, metrics = play(state, tables[:, k * size :])
+        parts.append(metrics)
+    return state, jax.tree.map(lambda *xs: jnp.concatenate(xs, axis=1), *parts)
+
+
+def _stretch_size(n: int, stretch: int) -> int:
+    """The largest divisor of ``n`` up to ``stretch`` (one loop to compile), unless tiny."""
+    best = max(d for d in range(1, min(n, stretch) + 1) if n % d == 0)
+    return best if 4 * best >= min(n, stretch) else min(n, stretch)
+
+
+def _merge_stretches(x):
+    """(k, lanes, size, ...) -> (lanes, k * size, ...)."""
+    x = jnp.moveaxis(x, 0, 1)
+    return x.reshape(x.shape[0], x.shape[1] * x.shape[2], *x.shape[3:])
+
+
+def _in_groups(fn, n_groups: int, per_run: bool):
+    """Runs ``fn`` over consecutive groups of lanes one after another (``lax.map``)."""
+
+    def split(tree):
+        return jax.tree.map(
+            lambda x: x.reshape(n_groups, x.shape[0] // n_groups, *x.shape[1:]), tree
+        )
+
+    def grouped(state, tables, params, teachers, lookup):
+        lanes = (state, tables, params) + ((teachers, lookup) if per_run else ())
+        shared = () if per_run else (teachers, lookup)
+
+        def one(args):
+            s, tb, p, *rest = args
+            t, lk = rest if per_run else shared
+            return fn(s, tb, p, t, lk)
+
+        out = jax.lax.map(one, split(lanes))
+        return jax.tree.map(lambda x: x.reshape(x.shape[0] * x.shape[1], *x.shape[2:]), out)
+
+    return grouped
+
+
+# XLA's default copy insertion copies seven small carries of the step loop every step; its
+# region analysis sees they can be updated in place (4.8 -> 4.4 us per step of a 50-run group).
+# 512-bit vectors where the CPU has them (AVX-512; elsewhere LLVM keeps the widest it has):
+# 12.0 -> 13.3 M steps/s on the drift study, one device. Elementwise code, so same results.
+CPU_OPTIONS = {
+    "xla_cpu_copy_insertion_use_region_analysis": True,
+    "xla_cpu_prefer_vector_width": 512,
+}
+
+
+def tuned_jit(fn=None, **jit_kwargs):
+    """``jax.jit`` with :data:`CPU_OPTIONS`, or plain ``jax.jit`` where XLA does not know them."""
+    if fn is None:
+        return functools.partial(tuned_jit, **jit_kwargs)
+    tuned = jax.jit(fn, compiler_options=CPU_OPTIONS, **jit_kwargs)
+    plain = jax.jit(fn, **jit_kwargs)
+    state = {"tuned": True}
+
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        if state["tuned"]:
+            try:
+                return tuned(*args, **kwargs)
+            except jax.errors.JaxRuntimeError as err:
+                if "compile option" not in str(err):
+                    raise
+                state["tuned"] = False
+        return plain(*args, **kwargs)
+
+    call.lower = lambda *a, **k: (tuned if state["tuned"] else plain).lower(*a, **k)
+    return call
+
+
+@tuned_jit(static_argnames=("n", "per_run", "goal_noise", "group", "mesh", "stretch"))
+def _advance(
+    keys,
+    state,
+    first,
+    params,
+    teachers,
+    n: int,
+    per_run: bool,
+    goal_noise: bool = True,
+    group: int = 0,
+    mesh: Mesh | None = None,
+    stretch: int = STRETCH,
+):
+    """``n`` episodes of every lane from episode ``first``: groups of ``group`` lanes in turn on
+    each device of ``mesh`` (or the default device)."""
+    t_axis = 0 if per_run else None
+    table = lambda k, p, t: stretch_table(k, first, p, n, t)  # noqa: E731
+    tables = jax.vmap(table, in_axes=(0, 0, t_axis))(keys, params, teachers)
+    lookup = jax.vmap(teacher_lookup)(teachers) if per_run else teacher_lookup(teachers)
+    n_devices = 1 if mesh is None else mesh.size
+    n_groups = keys.shape[0] // n_devices // (group or keys.shape[0] // n_devices)
+    play = functools.partial(
+        play_stretches, stretch=stretch, goal_noise=goal_noise, per_run=per_run
+    )
+    local = _in_groups(play, n_groups, per_run)
+    if mesh is not None:
+        runs, shared = PartitionSpec("runs"), PartitionSpec()
+        t_spec = runs if per_run else shared
+        local = jax.shard_map(
+            local,
+            mesh=mesh,
+            in_specs=(runs, runs, runs, t_spec, t_spec),
+            out_specs=runs,
+            check_vma=False,  # the step loop mixes per-device lanes with shared constants
+        )
+    return local(state, tables, params, teachers, lookup)
+
+
+@functools.partial(jax.jit, static_argnames=("n_teachers",))
+def _init(params: RunParams, n_teachers: int) -> RunState:
+    return jax.vmap(lambda p: init_state(p, n_teachers))(params)
+
+
+class Layout(NamedTuple):
+    """Where each run goes: groups of ``lanes`` consecutive runs, dealt round-robin to devices.
+
+    Consecutive runs of a configuration-major grid are one configuration's seeds, which finish
+    at similar times, so they make a group; dealing groups in turn balances the devices (the
+    slow configurations come first in the grid). The last run fills the padding.
+    """
+
+    order: np.ndarray  # (size,) int: run placed at each lane (padding repeats the last run)
+    positions: np.ndarray  # (n_runs,) int: lane of each run
+    lanes: int  # runs per group
+
+
+def layout(n_runs: int, n_devices: int, group: int) -> Layout:
+    """The :class:`Layout` of ``n_runs`` runs over ``n_devices`` in groups of up to ``group``."""
+    lanes = max(1, min(group, -(-n_runs // n_devices)))
+    n_groups = -(-n_runs // lanes)
+    n_groups = -(-n_groups // n_devices) * n_devices
+    dealt = np.concatenate([np.arange(d, n_groups, n_devices) for d in range(n_devices)])
+    order = (dealt[:, None] * lanes + np.arange(lanes)).reshape(-1)
+    positions = np.empty(n_runs, np.int64)
+    real = order < n_runs
+    positions[order[real]] = np.flatnonzero(real)
+    return Layout(np.minimum(order, n_runs - 1), positions, lanes)
+
+
+def _host_take(x, index: np.ndarray):
+    """``x[index]`` on the host (NumPy), typed keys included: no small program to compile."""
+    if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):
+        data = _host_take(jax.random.key_data(x), index)
+        return jax.random.wrap_key_data(data, impl=jax.random.key_impl(x))
+    return np.asarray(x)[index]
+
+
+def _concat(parts: list[EpisodeMetrics]) -> EpisodeMetrics:
+    return jax.tree.map(lambda *xs: np.concatenate(xs, axis=1), *parts)
+
+
+def run_block(
+    keys: PRNGKey,
+    params: RunParams,
+    teachers: Teachers | None,
+    *,
+    per_run_teachers: bool = False,
+    chunk: int | None = None,
+    mesh: Mesh | None = None,
+    block: int = 0,
+    resume: Progress | None = None,
+    on_chunk: Callable[[Progress], None] | None = None,
+    group: int = GROUP,
+    stretch: int = STRETCH,
+) -> tuple[RunState, EpisodeMetrics]:
+    """Runs one block of runs to the end, chunk by chunk.
+
+    Args:
+      keys: (B,) run keys.
+      params: run params with a leading (B,) axis.
+      teachers: shared teachers, per-run teachers (leading (B,) axis), or None.
+      per_run_teachers: whether ``teachers`` has a run axis.
+      chunk: episodes per compiled call (default: the whole run).
+      mesh: shard the run axis over this mesh (default: no sharding).
+      block: this block's index, passed on to ``on_chunk``.
+      resume: a :class:`Progress` of this block to continue from, its ``metrics`` holding every
+        episode done so far.
+      on_chunk: called after every chunk with the block's :class:`Progress`.
+      group: runs per device that step together (consecutive runs: configuration-major grids
+        keep a configuration's seeds, which finish at similar times, together).
+      stretch: at most this many episodes per step loop inside a chunk (see play_stretches).
+
+    Returns:
+      The final state and metrics (host arrays, leading (B, n_episodes) axes).
+    """
+    n_runs, n_episodes = keys.shape[0], params.n_episodes
+    chunk = min(chunk or n_episodes, n_episodes)
+    n_teachers = 0 if teachers is None else teachers.q.shape[-3]
+    n_devices = 1 if mesh is None else mesh.size
+    lay = layout(n_runs, n_devices, group)
+    place = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.order), tree)  # noqa: E731
+    unplace = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.positions), tree)  # noqa: E731
+    goal_noise = goal_noise_needed(params, teachers) and bool(
+        np.any(np.asarray(params.advice.sigma))
+    )
+    keys_p, params_p = place(keys), place(params)
+    teachers_p = place(teachers) if per_run_teachers else teachers
+    if resume is None:
+        state, first, parts = _init(params_p, n_teachers), 0, []
+    else:
+        state = place(resume.state)
+        first, parts = resume.next_episode, [resume.metrics]
+    if mesh is not None:
+        runs = NamedSharding(mesh, PartitionSpec("runs"))
+        keys_p, params_p, state = jax.device_put((keys_p, params_p, state), runs)
+        if per_run_teachers:
+            teachers_p = jax.device_put(teachers_p, runs)
+    while first < n_episodes:
+        take = min(chunk, n_episodes - first)  # a shorter last chunk compiles once more
+        state, metrics = _advance(
+            keys_p,
+            state,
+            jnp.int32(first),
+            params_p,
+            teachers_p,
+            n=take,
+            per_run=per_run_teachers,
+            goal_noise=goal_noise,
+            group=lay.lanes,
+            mesh=mesh,
+            stretch=stretch,
+        )
+        if mesh is not None:  # zero-size leaves (no teachers) come back unsharded: recompiles
+            state = jax.device_put(state, runs)
+        parts.append(unplace(jax.device_get(metrics)))
+        first += take
+        if on_chunk is not None:
+            on_chunk(Progress(block, first, unplace(jax.device_get(state)), parts[-1]))
+    return unplace(jax.device_get(state)), _concat(parts)
+
+
+class Block(NamedTuple):
+    """A finished block of runs, as :func:`run_blocks` hands it on."""
+
+    index: int  # 0-based block number
+    runs: slice  # the block's runs in the stacked grid (configuration-major)
+    state: RunState  # host arrays, leading (block_runs,) axis
+    metrics: EpisodeMetrics  # host arrays, (block_runs, n_episodes, ...)
+
+    @property
+    def finite(self) -> np.ndarray:
+        """(block_runs,) bool: whether each run's Q-table, scores and returns stayed finite."""
+        return (
+            np.isfinite(self.state.q).all(axis=(1, 2))
+            & np.isfinite(self.state.scores.total).all(axis=1)
+            & np.isfinite(self.metrics.ret).all(axis=1)
+        )
+
+
+def block_slices(n_runs: int, block: int) -> list[slice]:
+    """The runs of each block: consecutive slices of ``block`` runs (the last may be shorter)."""
+    return [slice(lo, min(lo + block, n_runs)) for lo in range(0, n_runs, block)]
+
+
+def run_blocks(
+    keys: PRNGKey,
+    params: RunParams,
+    teachers: Teachers | None,
+    *,
+    block: int,
+    on_block: Callable[[Block], None],
+    per_run_teachers: bool = False,
+    skip: Callable[[int], bool] | None = None,
+    resume: Callable[[int], Progress | None] | None = None,
+    **run_block_kwargs,
+) -> None:
+    """Runs a stacked grid block by block, handing each finished block on and keeping none.
+
+    Memory is bounded by one block, whatever the number of runs: a block's results go to
+    ``on_block`` and are dropped here. Every block has the same size but perhaps the last, so
+    at most two programs compile.
+
+    Args:
+      keys: (R,) run keys.
+      params: run params with a leading (R,) axis.
+      teachers: shared teachers, per-run teachers (leading (R,) axis), or None.
+      block: runs per block.
+      on_block: called with each finished :class:`Block`.
+      per_run_teachers: whether ``teachers`` has a run axis.
+      skip: blocks (by index) not to run, e.g. those already on disk.
+      resume: the saved :class:`Progress` of a block, or None to start it afresh.
+      **run_block_kwargs: passed on to :func:`run_block` (``chunk``, ``mesh``, ``on_chunk`` ...).
+    """
+    for b, runs in enumerate(block_slices(keys.shape[0], block)):
+        if skip is not None and skip(b):
+            continue
+        index = np.arange(runs.start, runs.stop)
+        take = lambda tree, index=index: jax.tree.map(lambda x: _host_take(x, index), tree)  # noqa: E731
+        state, metrics = run_block(
+            take(keys),
+            take(params),
+            take(teachers) if per_run_teachers else teachers,
+            per_run_teachers=per_run_teachers,
+            block=b,
+            resume=None if resume is None else resume(b),
+            **run_block_kwargs,
+        )
+        on_block(Block(b, runs, state, metrics))

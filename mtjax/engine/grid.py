@@ -1,0 +1,138 @@
+"""Grids of runs: named numeric axes, stacked params, and each run's key.
+
+A run is identified by (experiment seed, its params, seed index). Its key folds the bit pattern
+of every leaf of its params into the experiment's root key, then the seed index, so it never
+depends on what else is batched with it: the same configuration gives the same stream in a
+one-run grid, in the full study, or in another experiment that shares it.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+
+from mtjax.core.types import Array, PRNGKey, replace
+from mtjax.engine import prng
+from mtjax.engine.rollout import RunParams
+
+# Axis name -> path of the leaf it sets inside RunParams.
+AXES: dict[str, tuple[str, ...]] = {
+    "rho": ("advice", "rho"),
+    "omega": ("advice", "omega"),
+    "sigma": ("advice", "sigma"),
+    "drift_interval": ("drift_interval",),
+    "alpha": ("agent", "alpha"),
+    "gamma": ("agent", "gamma"),
+    "eps_start": ("agent", "eps_start"),
+    "eps_final": ("agent", "eps_final"),
+    "eps_decay": ("agent", "eps_decay"),
+    "r_goal": ("env", "reward", "goal"),
+    "r_step": ("env", "reward", "step"),
+    "r_timeout": ("env", "reward", "timeout"),
+    "temperature": ("selection", "temperature"),
+    "ucb_c": ("selection", "ucb_c"),
+    "risk_lambda": ("selection", "risk_lambda"),
+}
+
+
+def get_axis(params: RunParams, name: str) -> Array:
+    """The value of axis ``name`` in ``params``."""
+    node = params
+    for part in _path(name):
+        node = getattr(node, part)
+    return node
+
+
+def set_axis(params: RunParams, name: str, value) -> RunParams:
+    """A copy of ``params`` with axis ``name`` set to ``value`` (any leading batch shape)."""
+
+    def put(node, path):
+        if len(path) == 1:
+            old = getattr(node, path[0])
+            return replace(node, **{path[0]: jnp.asarray(value, old.dtype)})
+        return replace(node, **{path[0]: put(getattr(node, path[0]), path[1:])})
+
+    return put(params, _path(name))
+
+
+def _path(name: str) -> tuple[str, ...]:
+    if name not in AXES:
+        raise KeyError(f"unknown sweep axis {name!r}; known axes: {sorted(AXES)}")
+    return AXES[name]
+
+
+def product(axes: Mapping[str, Sequence[float]]) -> pd.DataFrame:
+    """The Cartesian product of named axis values: one row per configuration.
+
+    Later axes vary fastest, so ``{"rho": ..., "omega": ...}`` lists ω within each ρ.
+    """
+    for name in axes:
+        _path(name)
+    rows = list(itertools.product(*[list(v) for v in axes.values()]))
+    return pd.DataFrame(rows, columns=list(axes)) if axes else pd.DataFrame(index=[0])
+
+
+def stack(base: RunParams, configs: pd.DataFrame, n_seeds: int) -> tuple[RunParams, np.ndarray]:
+    """Params of every run, each leaf with a leading run axis, and each run's seed index.
+
+    Runs are ordered configuration-major: run ``c * n_seeds + s`` is seed ``s`` of config ``c``.
+    """
+    n_runs = len(configs) * n_seeds
+    params = jax.tree.map(lambda x: jnp.broadcast_to(x, (n_runs, *jnp.shape(x))), base)
+    for name in configs.columns:
+        params = set_axis(params, name, np.repeat(configs[name].to_numpy(), n_seeds))
+    seed_index = np.tile(np.arange(n_seeds, dtype=np.int32), len(configs))
+    return params, seed_index
+
+
+def _leaf_bits(leaf: Array) -> Array:
+    flat = jnp.ravel(leaf)
+    if jnp.issubdtype(flat.dtype, jnp.floating):
+        return jax.lax.bitcast_convert_type(flat.astype(jnp.float32), jnp.uint32)
+    return flat.astype(jnp.uint32)
+
+
+def run_key(root: PRNGKey, params: RunParams, seed_index: Array) -> PRNGKey:
+    """The key of one run: every leaf value of ``params`` and the seed index folded into root."""
+    key = root
+    for leaf in jax.tree.leaves(params):
+        for bits in _leaf_bits(leaf):
+            key = jax.random.fold_in(key, bits)
+    return jax.random.fold_in(key, seed_index)
+
+
+def run_keys(root: PRNGKey, params: RunParams, seed_index: np.ndarray) -> PRNGKey:
+    """Keys of a stack of runs (leading run axis) under the experiment's root key.
+
+    Equal to ``jax.vmap(run_key, in_axes=(None, 0, 0))``, computed with NumPy on the host for a
+    threefry root: the chain of some forty fold-ins took XLA seconds to compile for every grid
+    shape, and takes NumPy milliseconds.
+    """
+    if str(jax.random.key_impl(root)) != "threefry2x32":
+        return jax.jit(jax.vmap(run_key, in_axes=(None, 0, 0)))(root, params, seed_index)
+    n_runs = len(seed_index)
+    key = np.broadcast_to(np.asarray(jax.random.key_data(root)), (n_runs, 2))
+    with np.errstate(over="ignore"):
+        for leaf in jax.tree.leaves(params):
+            for bits in _host_bits(np.asarray(leaf), n_runs).T:
+                key = _host_fold_in(key, bits)
+        key = _host_fold_in(key, np.asarray(seed_index).astype(np.uint32))
+    return jax.random.wrap_key_data(key, impl=jax.random.key_impl(root))
+
+
+def _host_bits(leaf: np.ndarray, n_runs: int) -> np.ndarray:
+    """(n_runs, size) uint32: each run's leaf values as :func:`_leaf_bits` sees them."""
+    flat = np.broadcast_to(leaf, (n_runs, *leaf.shape[1:])).reshape(n_runs, -1)
+    if np.issubdtype(flat.dtype, np.floating):
+        return flat.astype(np.float32).view(np.uint32)
+    return flat.astype(np.uint32)
+
+
+def _host_fold_in(key: np.ndarray, data: np.ndarray) -> np.ndarray:
+    x0, x1 = prng.threefry2x32(key, np.zeros_like(data), data)
+    return np.stack([x0, x1], axis=-1)

@@ -1,0 +1,510 @@
+"""One run: a student (or a lone Q-learner) over its episodes, stepped as one flat loop.
+
+A run is played as a loop over steps, not over episodes of ``max_steps`` masked steps: when an
+episode ends, the next step starts the next episode. So a run costs the steps it takes (under
+``vmap``, the steps its slowest companion takes), not ``n_episodes × max_steps``.
+
+``run_episodes`` advances one run by a fixed number of episodes from any episode index, so a
+sweep can run in chunks and resume; the random numbers of episode ``e`` come from
+``fold_in(run_key, e)`` alone, so chunking never changes a result. Step ``t`` of an episode uses
+row ``t`` of the episode's :func:`draw_noise` block, computed when the step is taken
+(:mod:`mtjax.engine.prng`), so the numbers are those of the bulk draw without paying for the
+steps an episode never reaches.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from mtjax.core import env as gw
+from mtjax.core.advice import AdviceParams, advise_extremes, extremes, perceived_goal
+from mtjax.core.qlearning import AgentParams, epsilon, epsilon_greedy, pick, q_update_value
+from mtjax.core.selection import Scores, SelectionParams, init_scores, select
+from mtjax.core.teachers import Teachers
+from mtjax.core.types import Array, PRNGKey, pytree_dataclass, replace, static_field
+from mtjax.engine import prng
+
+# Columns of an episode's (max_steps, N_UNIFORMS) block of uniforms.
+EXPLORE, RANDOM_ACTION, OWN_TIE, CONSULT, RIGHT, TEACHER_TIE, SELECT_TIE = range(7)
+N_UNIFORMS = 7
+
+# Words of a row of an episode table (see ``episode_table``).
+K_UNIFORM, K_GOAL, START, GOAL, GOAL_CELL, EPS, NEAREST = 0, 2, 4, 5, 7, 8, 9
+TABLE_WORDS = 10
+
+
+@pytree_dataclass
+class RunParams:
+    """Everything that defines one run but its key and its teachers."""
+
+    env: gw.EnvParams  # its goal is replaced each episode by the drift schedule
+    agent: AgentParams
+    advice: AdviceParams
+    selection: SelectionParams
+    goals: Array  # (n_goals, 2) int32 drift sequence; episode e has goals[(e // τ) % n_goals]
+    drift_interval: Array  # () int32 τ
+    n_episodes: int = static_field(1000)
+
+
+class RunState(NamedTuple):
+    q: Array  # (n_states, n_actions) float32 the learner's table
+    scores: Scores  # (n_teachers,) running credit of each teacher
+
+
+class EpisodeMetrics(NamedTuple):
+    ret: Array  # () float32 sum of the learner's rewards
+    success: Array  # () bool the goal was reached
+    length: Array  # () int32 steps taken
+    advised: Array  # (n_teachers,) int32 advised steps per teacher
+    scores: Array  # (n_teachers,) float32 each teacher's C_i when the episode ended
+
+
+class EpisodeNoise(NamedTuple):
+    start: Array  # () float32 uniform: the start cell
+    uniforms: Array  # (max_steps, N_UNIFORMS) float32
+    goal_offset: Array  # (max_steps, 2) float32 standard normal perceived-goal offsets
+
+
+class Play(NamedTuple):
+    """A run in the middle of a stretch of episodes: the carry of the step loop."""
+
+    q: Array  # (n_states, n_actions) float32 the learner's table
+    ledger: Array  # (n_teachers, 4) float32 per teacher: C_i, n_i, Σ r², advised this stretch
+    ep: Array  # () int32 row of the episode table being played; n when the stretch is done
+    pos: Array  # () int32 state index
+    row: Array  # (n_actions,) float32 Q[pos], kept up to date so a step need not look it up
+    t: Array  # () int32 steps taken in this episode
+    ret: Array  # () float32 return so far
+    now: Array  # (TABLE_WORDS,) uint32 the episode table's row of this episode
+    u: Array  # (len(_columns),) float32 this step's uniforms, the columns the program reads
+    z: tuple[Array, Array]  # () float32 this step's perceived-goal offset (row, col)
+    out: Array  # (n, 3) uint32 return (float bits), success and length of finished episodes
+    books: Array  # (n, n_teachers, 4) float32 the ledger when each finished episode ended
+
+
+def init_state(params: RunParams, n_teachers: int) -> RunState:
+    """Zero Q-table and zero teacher scores."""
+    q = jnp.zeros((params.env.n_states, gw.N_ACTIONS), jnp.float32)
+    return RunState(q=q, scores=init_scores(n_teachers))
+
+
+def episode_goal(episode: Array, params: RunParams) -> Array:
+    """(2,) int32 goal of a 0-based episode under drift every τ episodes."""
+    phase = (episode // params.drift_interval) % params.goals.shape[0]
+    return params.goals[phase]
+
+
+def draw_noise(key: PRNGKey, params: RunParams, goal_noise: bool) -> EpisodeNoise:
+    """All of an episode's random numbers as blocks: what the step loop draws step by step."""
+    k_start, k_uniform, k_goal = _episode_keys(key)
+    steps = params.env.max_steps
+    counters = jnp.arange(steps * N_UNIFORMS, dtype=jnp.uint32).reshape(steps, N_UNIFORMS)
+    offset = jnp.zeros((steps, 2), jnp.float32)
+    if goal_noise:
+        t = jnp.arange(steps, dtype=jnp.int32)[:, None]
+        offset = _goal_offset(k_goal, t, params.advice.sigma_per_episode)
+    start = prng.uniform(k_start, jnp.uint32(0))
+    return EpisodeNoise(start, prng.uniform(k_uniform, counters), offset)
+
+
+def _episode_keys(key: PRNGKey) -> tuple[Array, Array, Array]:
+    """Raw words of ``jax.random.split(key, 3)``: the start, uniform and goal-noise keys."""
+    raw = prng.words(key)
+    return tuple(prng.split_one(raw, i) for i in range(3))
+
+
+def _goal_offset(k_goal: Array, t: Array, per_episode: bool) -> Array:
+    """(..., 2) standard normal offsets of step ``t`` (row ``t`` of a ``(max_steps, 2)`` draw)."""
+    row = jnp.zeros_like(t) if per_episode else t
+    counters = (row * 2 + jnp.arange(2, dtype=jnp.int32)).astype(jnp.uint32)
+    return prng.normal(k_goal[..., None, :], counters)
+
+
+def episode_table(
+    keys: PRNGKey, episodes: Array, params: RunParams, teachers: Teachers | None = None
+) -> Array:
+    """What each episode of a stretch needs when it starts, drawn in bulk.
+
+    Args:
+      keys: (n,) the episodes' keys.
+      episodes: (n,) int32 their 0-based indices (set ε and the drift goal).
+      params: the run.
+      teachers: the advisers (their goals give each episode's nearest teacher), or None.
+
+    Returns:
+      (n, TABLE_WORDS) uint32 rows: the uniform and goal-noise keys (two words each), the start
+      cell, the goal (row, col) and its cell, ε (float bits), and the teacher goal similarity
+      selects when the goal is seen exactly (0 without teachers).
+    """
+
+    def row(key, ep):
+        k_start, k_uniform, k_goal = _episode_keys(key)
+        env = replace(params.env, goal=episode_goal(ep, params))
+        start = gw.reset(prng.uniform(k_start, jnp.uint32(0)), env).pos
+        eps = jax.lax.bitcast_convert_type(epsilon(ep, params.agent), jnp.uint32)
+        nearest = jnp.int32(0)
+        if teachers is not None and params.selection.rule == "goal":
+            seen = perceived_goal(env.goal, params.advice.sigma, jnp.zeros(2, jnp.float32))
+            scores = init_scores(teachers.goal.shape[0])
+            nearest = select(params.selection, scores, seen, teachers.goal, jnp.float32(0))
+        cells = jnp.stack([start, *env.goal, gw.cell_index(env.goal, env.width)])
+        words = [k_uniform, k_goal, cells.astype(jnp.uint32), eps[None]]
+        return jnp.concatenate([*words, nearest.astype(jnp.uint32)[None]])
+
+    return jax.vmap(row)(keys, episodes)
+
+
+def teacher_lookup(teachers: Teachers | None) -> Array | None:
+    """(n_teachers, n_states) int32 :func:`mtjax.core.advice.extremes` of every teacher row."""
+    if teachers is None:
+        return None
+    return jax.vmap(jax.vmap(extremes))(teachers.q)
+
+
+def play_init(
+    state: RunState, table: Array, params: RunParams, teachers: Teachers | None, goal_noise: bool
+) -> Play:
+    """The loop's carry at the start of the table's first episode."""
+    n, n_teachers = table.shape[0], state.scores.total.shape[0]
+    now, t = table[0], jnp.int32(0)
+    u, z = _draws(now, t, params, teachers, goal_noise)
+    return Play(
+        q=state.q,
+        ledger=jnp.stack([*state.scores, jnp.zeros_like(state.scores.total)], axis=-1),
+        ep=jnp.int32(0),
+        pos=now[START].astype(jnp.int32),
+        row=state.q[now[START].astype(jnp.int32)],
+        t=t,
+        ret=jnp.float32(0.0),
+        now=now,
+        u=u,
+        z=z,
+        out=jnp.zeros((n, 3), jnp.uint32),
+        books=jnp.zeros((n, n_teachers, 4), jnp.float32),
+    )
+
+
+def _draws(now: Array, t: Array, params: RunParams, teachers, goal_noise: bool):
+    """Step ``t``'s uniforms and goal offset in the episode of table row ``now``.
+
+    They are drawn one step ahead and carried: computed where they are used, XLA fuses the
+    20-round hash into every consumer and recomputes it for each element of each consumer's
+    output, which cost several times the rest of the step.
+    """
+    k_uniform = now[K_UNIFORM : K_UNIFORM + 2]
+    used = jnp.asarray(_columns(params, teachers), jnp.int32)
+    u = prng.uniform(k_uniform, (t * N_UNIFORMS + used).astype(jnp.uint32))
+    z = (jnp.float32(0), jnp.float32(0))
+    if goal_noise:
+        row = jnp.int32(0) if params.advice.sigma_per_episode else t
+        k_goal = now[K_GOAL : K_GOAL + 2]
+        z = tuple(prng.normal(k_goal, (row * 2 + i).astype(jnp.uint32)) for i in range(2))
+    return u, z
+
+
+def _uniforms(c: Play, params: RunParams, teachers) -> list[Array]:
+    """This step's N_UNIFORMS uniforms by column (0 in the columns never drawn)."""
+    used = _columns(params, teachers)
+    return [c.u[used.index(j)] if j in used else jnp.float32(0) for j in range(N_UNIFORMS)]
+
+
+def _columns(params: RunParams, teachers) -> tuple[int, ...]:
+    """The uniform columns this program reads (static): the others are never drawn."""
+    ties = params.agent.random_ties
+    used = [EXPLORE, RANDOM_ACTION] + [OWN_TIE] * ties
+    if teachers is not None:
+        used += [CONSULT, RIGHT] + [TEACHER_TIE] * ties
+        sel = params.selection
+        if sel.rule == "softmax" or (sel.rule != "goal" and sel.random_ties):
+            used.append(SELECT_TIE)
+    return tuple(used)
+
+
+def playing(c: Play) -> Array:
+    """() bool whether the stretch still has an episode to finish."""
+    return c.ep < c.out.shape[0]
+
+
+def play_result(c: Play) -> tuple[RunState, EpisodeMetrics]:
+    """The state and the (n, ...) metrics once every episode of the stretch has ended."""
+    as_float = lambda x: jax.lax.bitcast_convert_type(x, jnp.float32)  # noqa: E731
+    metrics = EpisodeMetrics(
+        ret=as_float(c.out[:, 0]),
+        success=c.out[:, 1].astype(jnp.bool_),
+        length=c.out[:, 2].astype(jnp.int32),
+        advised=jnp.diff(c.books[:, :, 3], axis=0, prepend=0.0).astype(jnp.int32),
+        scores=c.books[:, :, 0],
+    )
+    return RunState(q=c.q, scores=_scores(c.ledger)), metrics
+
+
+def _scores(ledger: Array) -> Scores:
+    return Scores(total=ledger[:, 0], count=ledger[:, 1], sq_total=ledger[:, 2])
+
+
+class Decision(NamedTuple):
+    """What the learner does at a step: the first phase of :func:`play_step`."""
+
+    q_s: Array  # (n_actions,) float32 the learner's row of the state it acts from
+    action: Array  # () int32
+    teacher: Array  # () int32 the selected teacher (-1 without teachers)
+    consulted: Array  # () bool whether the selected teacher advised
+
+
+class Transition(NamedTuple):
+    """What the grid answers: the second phase of :func:`play_step`."""
+
+    pos: Array  # () int32 the state reached
+    t: Array  # () int32 steps taken in the episode
+    reward: Array  # () float32 the learner's reward
+    terminated: Array  # () bool the goal was reached
+    truncated: Array  # () bool the step limit ended the episode
+    r_teacher: Array  # () float32 the reward under the selected teacher's profile
+
+
+def _env(c: Play, params: RunParams) -> gw.EnvParams:
+    return replace(params.env, goal=c.now[GOAL : GOAL + 2].astype(jnp.int32))
+
+
+def choose_teacher(c: Play, params: RunParams, teachers) -> Array:
+    """() int32 the teacher selected at this step (-1 without teachers)."""
+    if teachers is None:
+        return jnp.int32(-1)
+    goal_seen = perceived_goal(_env(c, params).goal, params.advice.sigma, jnp.stack(c.z))
+    u = _uniforms(c, params, teachers)
+    return select(params.selection, _scores(c.ledger), goal_seen, teachers.goal, u[SELECT_TIE])
+
+
+def decide(c: Play, teacher: Array, params: RunParams, teachers, lookup) -> Decision:
+    """The learner's action: its own ε-greedy choice, or the selected teacher's advice."""
+    agent, u = params.agent, _uniforms(c, params, teachers)
+    eps = jax.lax.bitcast_convert_type(c.now[EPS], jnp.float32)
+    q_s = c.row
+    own = epsilon_greedy(q_s, eps, u[EXPLORE], u[RANDOM_ACTION], u[OWN_TIE], agent.random_ties)
+    if teachers is None:
+        return Decision(q_s, own, teacher, jnp.bool_(False))
+    packed = lookup.reshape(-1)[teacher * params.env.n_states + c.pos]
+    omega = params.advice.omega
+    advice = advise_extremes(packed, u[RIGHT], u[TEACHER_TIE], omega, agent.random_ties)
+    consulted = u[CONSULT] < params.advice.rho
+    return Decision(q_s, jnp.where(consulted, advice, own), teacher, consulted)
+
+
+def transition(c: Play, d: Decision, params: RunParams, teachers, one: Array) -> Transition:
+    """The grid's step from the learner's state under its decision (outputs :func:`fence`d)."""
+    nxt, reward, terminated, truncated = gw.step(gw.EnvState(c.pos, c.t), d.action, _env(c, params))
+    flags = terminated.astype(jnp.int32) + 2 * truncated.astype(jnp.int32)
+    packed = fence(nxt.pos * 4 + flags, one)  # one fence for the state and how the step ended
+    pos, terminated, truncated = packed >> 2, (packed & 1) == 1, (packed & 2) == 2
+    r_teacher = jnp.float32(0.0)
+    if teachers is not None:
+        profile = jax.tree.map(lambda leaf: pick(leaf, d.teacher), teachers.reward)
+        r_teacher = gw.transition_reward(terminated, truncated, profile)
+    reward = gw.transition_reward(terminated, truncated, _env(c, params).reward)
+    return Transition(pos, nxt.t, reward, terminated, truncated, r_teacher)
+
+
+def advance(
+    c: Play, d: Decision, e: Transition, table: Array, params: RunParams, teachers, goal_noise
+) -> Play:
+    """Learns from the transition, records a finished episode and starts the next one."""
+    n = table.shape[0]
+    active = playing(c)
+    agent = params.agent
+    no_bootstrap = e.terminated | (e.truncated & ~agent.bootstrap_timeout)
+    ended = e.terminated | e.truncated
+    restart = active & ended
+    following = table[jnp.minimum(c.ep + 1, n - 1)]
+    pos = jnp.where(restart, following[START].astype(jnp.int32), jnp.where(active, e.pos, c.pos))
+    # One lookup serves the bootstrap (Q[s'] when the episode goes on) and the next step's row
+    # (Q[s'], or Q[start] of the next episode); only a bootstrapped time-out needs a second.
+    row = c.q[pos]
+    boot = c.q[e.pos] if agent.bootstrap_timeout else row
+    value = q_update_value(d.action, d.q_s, e.reward, boot, no_bootstrap, agent, active)
+    q = c.q.at[c.pos, d.action].set(value)
+    stay = pos == c.pos
+    row = jnp.where(stay & (jnp.arange(row.shape[0]) == d.action), value, row)
+    ledger = c.ledger
+    if teachers is not None:
+        credited = active & (d.consulted | params.selection.credit_selected)
+        ledger = _book(ledger, d.teacher, e.r_teacher, d.consulted, credited)
+    ret = c.ret + e.reward
+    success = e.pos == c.now[GOAL_CELL].astype(jnp.int32)
+    slot = jnp.where(active & ended, c.ep, n)  # out of range: dropped
+    out = c.out.at[slot].set(_episode_record(ret, success, e.t), mode="drop")
+    books = c.books.at[slot].set(ledger, mode="drop") if teachers is not None else c.books
+    keep = lambda new, old: jnp.where(active, new, old)  # noqa: E731
+    zero = lambda x: jnp.where(restart, jnp.zeros_like(x), x)  # noqa: E731
+    now, t = jnp.where(restart, following, c.now), zero(keep(e.t, c.t))
+    u, z = _draws(now, t, params, teachers, goal_noise)
+    return Play(
+        q=q,
+        ledger=ledger,
+        ep=c.ep + restart.astype(jnp.int32),
+        pos=pos,
+        row=row,
+        t=t,
+        ret=zero(keep(ret, c.ret)),
+        now=now,
+        u=u,
+        z=z,
+        out=out,
+        books=books,
+    )
+
+
+def play_step(
+    c: Play,
+    table: Array,
+    params: RunParams,
+    teachers: Teachers | None,
+    lookup: Array | None,
+    goal_noise: bool,
+) -> Play:
+    """One step of the run; the step after an episode's last one starts the next episode.
+
+    The step is four phases, :func:`choose_teacher`, :func:`decide`, :func:`transition` and
+    :func:`advance`; what a phase hands on passes :func:`fence`.
+
+    Args:
+      c: the carry.
+      table: (n, TABLE_WORDS) the stretch's :func:`episode_table`.
+      params: the run.
+      teachers: the advisers, or None for Q-learning alone.
+      lookup: :func:`teacher_lookup` of ``teachers``.
+      goal_noise: static; False skips drawing the perceived-goal offsets, exact where σ = 0.
+
+    Returns:
+      The carry after the step; unchanged once the stretch is done.
+    """
+    one = jnp.minimum(c.t, 0) + 1  # 1, but not a constant XLA can see through (t >= 0)
+    if teachers is not None and params.selection.rule == "goal" and not goal_noise:
+        teacher = c.now[NEAREST].astype(jnp.int32)  # the goal is seen exactly: the table's
+    else:
+        teacher = fence(choose_teacher(c, params, teachers), one)
+    d = decide(c, teacher, params, teachers, lookup)
+    d = d._replace(action=fence(d.action, one))
+    e = transition(c, d, params, teachers, one)
+    return advance(c, d, e, table, params, teachers, goal_noise)
+
+
+def fence(x: Array, one: Array) -> Array:
+    """``x`` unchanged (an int32 divided by a runtime 1), computed once for all its consumers.
+
+    XLA on CPU fuses an elementwise chain into every consumer and recomputes it there, for each
+    element of each consumer's output; a step's decision feeds some twenty consumers, several of
+    them per-teacher rows, so the step cost several times its arithmetic. XLA does not duplicate
+    an integer division by a value it cannot see (``optimization_barrier`` does not survive to
+    fusion on CPU), so the chain up to here is computed once and its result is materialised.
+    """
+    return jax.lax.div(x, one)
+
+
+def _book(ledger: Array, teacher: Array, reward: Array, advised: Array, credited: Array) -> Array:
+    """:func:`mtjax.core.selection.credit` and the advised count, as one scatter into the ledger."""
+    index = jnp.where(credited, teacher, ledger.shape[0])  # out of range: dropped
+    row = jnp.stack([reward, jnp.float32(1.0), reward * reward, advised.astype(jnp.float32)])
+    return ledger.at[index].add(row, mode="drop")
+
+
+def _episode_record(ret: Array, success: Array, length: Array) -> Array:
+    """(3,) uint32 an episode's return (float bits), success and length."""
+    bits = jax.lax.bitcast_convert_type(ret, jnp.uint32)
+    return jnp.stack([bits, success.astype(jnp.uint32), length.astype(jnp.uint32)])
+
+
+def goal_noise_needed(params: RunParams, teachers: Teachers | None) -> bool:
+    """Whether a run draws perceived-goal offsets: goal-similarity selection with teachers."""
+    return teachers is not None and params.selection.rule == "goal"
+
+
+def play(
+    state: RunState,
+    table: Array,
+    params: RunParams,
+    teachers: Teachers | None,
+    goal_noise: bool | None = None,
+) -> tuple[RunState, EpisodeMetrics]:
+    """Plays every episode of ``table`` from ``state``: one run's step loop.
+
+    Args:
+      state: the learner's table and the teachers' scores before the first episode.
+      table: (n, TABLE_WORDS) :func:`episode_table` of the episodes to play.
+      params: the run.
+      teachers: the advisers, or None.
+      goal_noise: static; default :func:`goal_noise_needed`.
+
+    Returns:
+      The state after the last episode and (n, ...) metrics.
+    """
+    goal_noise = goal_noise_needed(params, teachers) if goal_noise is None else goal_noise
+    lookup = teacher_lookup(teachers)
+    step = lambda c: play_step(c, table, params, teachers, lookup, goal_noise)  # noqa: E731
+    start = play_init(state, table, params, teachers, goal_noise)
+    return play_result(jax.lax.while_loop(playing, step, start))
+
+
+def episode(
+    key: PRNGKey, state: RunState, ep: Array, params: RunParams, teachers: Teachers | None
+) -> tuple[RunState, EpisodeMetrics]:
+    """Plays and learns from one episode.
+
+    Args:
+      key: this episode's key.
+      state: the learner's table and the teachers' scores before the episode.
+      ep: () int32 0-based episode index (sets ε and the drift goal).
+      params: the run.
+      teachers: the advisers, or None for Q-learning alone.
+
+    Returns:
+      The state after the episode and its metrics.
+    """
+    table = episode_table(key[None], jnp.asarray(ep, jnp.int32)[None], params, teachers)
+    state, metrics = play(state, table, params, teachers)
+    return state, jax.tree.map(lambda x: x[0], metrics)
+
+
+def run_episodes(
+    key: PRNGKey,
+    state: RunState,
+    first: Array,
+    params: RunParams,
+    teachers: Teachers | None,
+    n: int,
+) -> tuple[RunState, EpisodeMetrics]:
+    """Advances a run by ``n`` (static) episodes starting at episode index ``first``.
+
+    Returns:
+      The state after them and their metrics, each with a leading (n,) axis.
+    """
+    return play(state, stretch_table(key, first, params, n, teachers), params, teachers)
+
+
+def stretch_table(
+    key: PRNGKey, first: Array, params: RunParams, n: int, teachers: Teachers | None = None
+) -> Array:
+    """:func:`episode_table` of episodes ``first .. first + n - 1`` of the run keyed ``key``."""
+    episodes = first + jnp.arange(n, dtype=jnp.int32)
+    keys = jax.vmap(lambda ep: jax.random.fold_in(key, ep))(episodes)
+    return episode_table(keys, episodes, params, teachers)
+
+
+def run(
+    key: PRNGKey, params: RunParams, teachers: Teachers | None
+) -> tuple[RunState, EpisodeMetrics]:
+    """A whole run of ``params.n_episodes`` episodes from a zero Q-table.
+
+    Args:
+      key: the run's key (see ``mtjax.engine.grid.run_key``).
+      params: the run.
+      teachers: the advisers, or None for Q-learning alone.
+
+    Returns:
+      The final state and per-episode metrics with a leading (n_episodes,) axis.
+    """
+    n_teachers = 0 if teachers is None else teachers.q.shape[0]
+    state = init_state(params, n_teachers)
+    return run_episodes(key, state, jnp.int32(0), params, teachers, params.n_episodes)

@@ -1,0 +1,116 @@
+"""``stream_grid``: a grid of any size, block by block, each block's episodes written to disk.
+
+``run_grid`` returns every episode of every run in memory; a grid of 100,000 runs holds several
+GB of per-episode metrics. ``stream_grid`` runs the same grid (the same runs, bit for bit: a run
+depends on its seed and configuration alone) one block at a time and writes each finished block
+as one Parquet file, so memory is bounded by a block whatever the number of runs::
+
+    out/
+      configs.csv                 one row per configuration (its index is the ``config`` column)
+      episodes/block_00000.parquet  one row per run and episode of block 0 (atomic write)
+      checkpoint/                 the unfinished block's chunks (see mtjax.engine.checkpoint)
+
+``pd.read_parquet(out / "episodes")`` reads every block as one frame. Running the same call
+again resumes: finished blocks are skipped, the unfinished one continues from its last chunk,
+and a directory that holds another grid is refused.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+
+from mtjax.core.teachers import TeacherProfiles, Teachers
+from mtjax.engine import io
+from mtjax.engine.checkpoint import Checkpoint
+from mtjax.engine.execute import Block
+from mtjax.engine.results import episode_frame, named_metrics
+from mtjax.engine.rollout import RunParams
+from mtjax.engine.study import execute, prepare
+
+
+class Streamed(NamedTuple):
+    """What :func:`stream_grid` wrote."""
+
+    configs: pd.DataFrame  # one row per configuration
+    files: tuple[Path, ...]  # the block files, in run order
+    finite: np.ndarray  # (n_configs, n_seeds) bool, as GridResult.finite
+    steps: int  # real environment steps of the runs this call ran (skipped blocks: 0)
+
+
+def block_file(out: str | Path, index: int) -> Path:
+    """The Parquet file of block ``index`` under ``out``."""
+    return Path(out) / "episodes" / f"block_{index:05d}.parquet"
+
+
+def stream_grid(
+    base: RunParams,
+    axes: Mapping[str, Sequence[float]] | None = None,
+    *,
+    out: str | Path,
+    seeds: int = 50,
+    seed: int = 0,
+    teachers: TeacherProfiles | Teachers | None = None,
+    teacher_episodes: int = 1000,
+    per_run_teachers: bool = False,
+    block: int = 1250,
+    chunk: int | None = None,
+    devices: Sequence[jax.Device] | None = None,
+    progress: bool | None = False,
+    fresh: bool = False,
+    **constants,
+) -> Streamed:
+    """Runs a grid like :func:`mtjax.run_grid`, writing each block's episodes to ``out``.
+
+    Args:
+      base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, chunk, devices,
+        progress: as for :func:`mtjax.run_grid`.
+      out: the output directory (layout in the module docstring).
+      block: runs per block: what memory is bounded by.
+      fresh: discard what ``out`` holds instead of resuming it.
+      **constants: extra columns of one value in every block file (e.g. ``experiment="drift"``).
+
+    Returns:
+      :class:`Streamed`. Each block file has the columns of ``GridResult.to_dataframe`` plus
+      ``config`` (the row of ``configs``) and ``finite`` (the run's values stayed finite).
+    """
+    grid = prepare(
+        base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, chunk, block
+    )
+    out = Path(out)
+    store = Checkpoint(out / "checkpoint", grid.fingerprint, fresh=fresh)
+    if fresh:
+        for old in out.glob("episodes/block_*.parquet"):
+            old.unlink()
+    io.write_csv(out / "configs.csv", grid.configs.rename_axis("config").reset_index())
+    finite, steps = {}, {}  # of the blocks this call runs
+
+    def save(b: Block) -> None:
+        run = np.arange(b.runs.start, b.runs.stop)
+        config, n_episodes = run // seeds, b.metrics.ret.shape[1]
+        metrics = named_metrics(b.metrics)
+        frame = episode_frame(grid.configs, config, run % seeds, metrics, **constants)
+        frame.insert(len(constants), "config", np.repeat(config, n_episodes))
+        finite[b.index], steps[b.index] = b.finite, int(metrics["length"].sum())
+        frame["finite"] = np.repeat(finite[b.index], n_episodes)
+        io.write_parquet(block_file(out, b.index), frame)
+        store.discard(b.index)
+
+    done = lambda b: block_file(out, b).exists()  # noqa: E731
+    execute(grid, save, devices=devices, progress=progress, store=store, skip=done)
+    files = tuple(block_file(out, b) for b in range(grid.n_blocks))
+    flags = [finite[b] if b in finite else _finite_runs(f) for b, f in enumerate(files)]
+    shape = (len(grid.configs), seeds)
+    return Streamed(grid.configs, files, np.concatenate(flags).reshape(shape), sum(steps.values()))
+
+
+def _finite_runs(path: Path) -> np.ndarray:
+    """Each run's ``finite`` flag of a block file, in run order."""
+    table = pq.read_table(path, columns=["config", "seed", "finite"]).to_pandas()
+    return table.groupby(["config", "seed"], sort=True)["finite"].all().to_numpy()

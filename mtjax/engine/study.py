@@ -1,0 +1,204 @@
+"""``run_grid``: every configuration × seed of a study in one compiled, vmapped program."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import numpy as np
+import pandas as pd
+from tqdm.auto import tqdm
+
+from mtjax.core.teachers import TeacherProfiles, Teachers
+from mtjax.core.types import PRNGKey
+from mtjax.engine.checkpoint import Checkpoint, fingerprint
+from mtjax.engine.execute import (
+    Block,
+    Progress,
+    block_slices,
+    experiment_keys,
+    run_blocks,
+    run_mesh,
+)
+from mtjax.engine.grid import product, run_keys, stack
+from mtjax.engine.results import GridResult, named_metrics
+from mtjax.engine.rollout import RunParams
+from mtjax.engine.training import train_per_run, train_shared
+from mtjax.engine.validate import check_axes, check_counts, check_run_params, check_teachers
+
+
+def run_grid(
+    base: RunParams,
+    axes: Mapping[str, Sequence[float]] | None = None,
+    *,
+    seeds: int = 50,
+    seed: int = 0,
+    teachers: TeacherProfiles | Teachers | None = None,
+    teacher_episodes: int = 1000,
+    per_run_teachers: bool = False,
+    chunk: int | None = None,
+    block: int | None = None,
+    devices: Sequence[jax.Device] | None = None,
+    progress: bool | None = False,
+    checkpoint: str | Path | None = None,
+    fresh: bool = False,
+    on_chunk: Callable[[Progress], None] | None = None,
+) -> GridResult:
+    """Runs every configuration of a grid × ``seeds`` seeds.
+
+    Every input is checked before anything is compiled (:class:`mtjax.engine.validate.ConfigError`).
+
+    Args:
+      base: params every run starts from.
+      axes: swept values by axis name (see ``mtjax.engine.grid.AXES``), e.g.
+        ``{"rho": [0.2, 0.6, 1.0], "omega": [0.2, 0.6, 1.0]}``; their Cartesian product is the
+        set of configurations. None runs ``base`` alone.
+      seeds: runs per configuration.
+      seed: the experiment seed.
+      teachers: profiles to train teachers from (once for the experiment from ``seed``, or per
+        run with ``per_run_teachers``), already trained teachers, or None for Q-learning alone.
+      teacher_episodes: training episodes per teacher.
+      per_run_teachers: train fresh teachers for every run from the run's key.
+      chunk: episodes per compiled call (default: all).
+      block: runs per compiled call (default: all); bounds memory for very large grids.
+      devices: shard the run axis over these (default: all local devices).
+      progress: show a progress bar over chunks (None: only on a terminal).
+      checkpoint: a directory to save progress in after every chunk and resume from.
+      fresh: discard an existing checkpoint instead of resuming it.
+      on_chunk: called with a :class:`mtjax.engine.execute.Progress` after every chunk.
+
+    Returns:
+      A :class:`GridResult` with (config, seed, episode[, teacher]) arrays. Results do not
+      depend on ``chunk``, ``block``, ``devices`` or on resuming.
+    """
+    grid = prepare(
+        base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, chunk, block
+    )
+    store = None
+    if checkpoint is not None:
+        store = Checkpoint(checkpoint, grid.fingerprint, fresh=fresh)
+    blocks: list[Block] = []
+    execute(grid, blocks.append, devices=devices, progress=progress, store=store, on_chunk=on_chunk)
+    return _result(grid.configs, seeds, blocks, _names(teachers))
+
+
+class Prepared(NamedTuple):
+    """A checked grid, stacked, keyed and with its teachers trained: ready to run."""
+
+    configs: pd.DataFrame  # one row per configuration
+    params: RunParams  # leading (R,) axis, configuration-major
+    keys: PRNGKey  # (R,) run keys
+    teachers: Teachers | None  # shared, per-run (leading (R,) axis) or None
+    per_run_teachers: bool
+    block: int  # runs per block
+    chunk: int  # episodes per chunk
+    fingerprint: str  # what a checkpoint of this grid is stamped with
+
+    @property
+    def n_blocks(self) -> int:
+        """Blocks the runs are played in (the last may be shorter)."""
+        return len(block_slices(self.keys.shape[0], self.block))
+
+
+def prepare(
+    base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, chunk, block
+) -> Prepared:
+    """Checks every input (before anything compiles), then stacks, keys and trains teachers."""
+    axes = dict(axes or {})
+    check_axes(axes)
+    check_run_params(base)
+    check_counts(
+        **{"runs.seeds": seeds, "teachers.episodes": teacher_episodes, "runs.chunk": chunk},
+        **{"runs.block": block},
+    )
+    if isinstance(teachers, TeacherProfiles):
+        check_teachers(teachers, base.env.height, base.env.width)
+    configs = product(axes)
+    params, seed_index = stack(base, configs, seeds)
+    runs_root, teachers_root = experiment_keys(seed)
+    keys = run_keys(runs_root, params, seed_index)
+    trained = _teachers(
+        teachers, base, teachers_root, keys, params, teacher_episodes, per_run_teachers
+    )
+    n_runs = keys.shape[0]
+    block = min(block or n_runs, n_runs)
+    key = fingerprint(base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, block)
+    chunk = min(chunk or base.n_episodes, base.n_episodes)
+    return Prepared(configs, params, keys, trained, per_run_teachers, block, chunk, key)
+
+
+def execute(
+    grid: Prepared,
+    on_block: Callable[[Block], None],
+    *,
+    devices: Sequence[jax.Device] | None = None,
+    progress: bool | None = False,
+    store: Checkpoint | None = None,
+    on_chunk: Callable[[Progress], None] | None = None,
+    skip: Callable[[int], bool] | None = None,
+) -> None:
+    """Runs a prepared grid block by block, with a progress bar over chunks and checkpoints."""
+    n_chunks = -(-grid.params.n_episodes // grid.chunk)
+    todo = [b for b in range(grid.n_blocks) if skip is None or not skip(b)]
+    bar = tqdm(
+        total=len(todo) * n_chunks, disable=_quiet(progress), desc="episode chunks", unit="chunk"
+    )
+
+    def resume(b: int) -> Progress | None:
+        saved = store.load(b) if store is not None else None
+        bar.update(0 if saved is None else -(-saved.next_episode // grid.chunk))
+        return saved
+
+    def tick(p: Progress) -> None:
+        bar.update(1)
+        if store is not None:
+            store.save(p)
+        if on_chunk is not None:
+            on_chunk(p)
+
+    run_blocks(
+        grid.keys,
+        grid.params,
+        grid.teachers,
+        block=grid.block,
+        on_block=on_block,
+        per_run_teachers=grid.per_run_teachers,
+        skip=skip,
+        resume=resume,
+        chunk=grid.chunk,
+        mesh=run_mesh(devices),
+        on_chunk=tick,
+    )
+    bar.close()
+
+
+def _quiet(progress: bool | None) -> bool | None:
+    return None if progress is None else not progress
+
+
+def _result(configs, seeds, blocks: list[Block], names) -> GridResult:
+    metrics = jax.tree.map(lambda *xs: np.concatenate(xs), *(b.metrics for b in blocks))
+    shape = (len(configs), seeds)
+    arrays = {k: v.reshape(*shape, *v.shape[1:]) for k, v in named_metrics(metrics).items()}
+    finite = np.concatenate([b.finite for b in blocks]).reshape(shape)
+    return GridResult(configs, arrays, finite, names)
+
+
+def _names(teachers) -> tuple[str, ...]:
+    if teachers is None:
+        return ()
+    if isinstance(teachers, TeacherProfiles):
+        return teachers.names
+    return tuple(f"T{i}" for i in range(teachers.q.shape[0]))
+
+
+def _teachers(teachers, base, teachers_root, keys, params, episodes, per_run):
+    if teachers is None or isinstance(teachers, Teachers):
+        if per_run and teachers is not None:
+            raise ValueError("per_run_teachers needs TeacherProfiles to train from, not Teachers")
+        return teachers
+    if per_run:
+        return train_per_run(keys, teachers, params, episodes)
+    return train_shared(teachers_root, teachers, base, episodes)
