@@ -110,7 +110,7 @@ def numpy_sample(spec, runs: int, episodes: int, rng: np.random.Generator) -> di
     experiment = (
         "baseline"
         if spec.teachers is None
-        else ("bias" if spec.base.selection.rule == "cumulative" else "drift")
+        else ("bias" if spec.base.selection.rule.name == "cumulative" else "drift")
     )
     teacher_q = (
         None

@@ -4,7 +4,16 @@ The names below are the notebook API; each is a pure function or a params builde
 unless it says otherwise (``run_grid`` batches).
 """
 
-from mtjax.core.advice import AdviceParams, advice_params, advise, perceived_goal
+from mtjax.core.advice import (
+    Advice,
+    AdviceInputs,
+    AdviceParams,
+    Advised,
+    advice_params,
+    advise,
+    perceived_goal,
+)
+from mtjax.core.credit import Credit, CreditInputs, Scores, credit
 from mtjax.core.env import EnvParams, EnvState, RewardProfile, reset, reward_profile, step
 from mtjax.core.qlearning import (
     AgentParams,
@@ -14,7 +23,15 @@ from mtjax.core.qlearning import (
     greedy,
     q_update,
 )
-from mtjax.core.selection import RULES, Scores, SelectionParams, credit, select, selection_params
+from mtjax.core.selection import (
+    RULES,
+    Selection,
+    SelectionInputs,
+    SelectionParams,
+    argmax_rule,
+    select,
+    selection_params,
+)
 from mtjax.core.teachers import (
     TeacherProfiles,
     Teachers,
@@ -33,7 +50,12 @@ from mtjax.engine.training import train_teachers
 __all__ = [
     "AXES",
     "RULES",
+    "Advice",
+    "AdviceInputs",
     "AdviceParams",
+    "Advised",
+    "Credit",
+    "CreditInputs",
     "AgentParams",
     "EnvParams",
     "EnvState",
@@ -43,6 +65,8 @@ __all__ = [
     "RunParams",
     "RunState",
     "Scores",
+    "Selection",
+    "SelectionInputs",
     "SelectionParams",
     "Streamed",
     "TeacherProfiles",
@@ -50,6 +74,7 @@ __all__ = [
     "advice_params",
     "advise",
     "agent_params",
+    "argmax_rule",
     "bias_profiles",
     "bias_run",
     "credit",

@@ -42,14 +42,16 @@ def test_every_reading_reaches_the_params(ablation_specs):
     assert s["bias-select_ties"].base.selection.random_ties
     assert not s["bias"].base.selection.random_ties
     assert s["bias-credit_selected"].base.selection.credit_selected
-    rules = {n: s[n].base.selection.rule for n in ("bias", "bias-mean", "bias-ucb", "bias-risk")}
+    rules = {
+        n: s[n].base.selection.rule.name for n in ("bias", "bias-mean", "bias-ucb", "bias-risk")
+    }
     assert rules == {
         "bias": "cumulative",
         "bias-mean": "mean",
         "bias-ucb": "ucb",
         "bias-risk": "risk",
     }
-    assert s["bias-softmax"].base.selection.rule == "softmax"
+    assert s["bias-softmax"].base.selection.rule.name == "softmax"
     assert all(x.seeds == 50 and x.base.n_episodes == 1000 for x in s.values())
 
 

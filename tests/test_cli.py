@@ -62,7 +62,7 @@ def test_every_exp_matches_the_spec_table():
     grid = [0.2, 0.4, 0.6, 0.8, 1.0]
     for name, rule in (("drift", "goal"), ("bias", "cumulative")):
         assert got[name].axes == {"rho": grid, "omega": grid, "sigma": [0.0]}
-        assert got[name].base.selection.rule == rule
+        assert got[name].base.selection.rule.name == rule
         assert got[name].teachers.n_teachers == 5
     assert got["drift"].drifts and not got["bias"].drifts
     assert got["bias"].constants["drift_interval"] == 0
@@ -109,7 +109,7 @@ def test_every_option_reaches_the_params():
         [p.agent.alpha, p.agent.gamma, p.agent.eps_start, p.agent.eps_final, p.agent.eps_decay],
         [0.3, 0.5, 0.4, 0.05, 0.9],
     )
-    assert (p.selection.rule, p.selection.random_ties, p.selection.credit_selected) == (
+    assert (p.selection.rule.name, p.selection.random_ties, p.selection.credit_selected) == (
         "ucb",
         True,
         True,
@@ -121,7 +121,7 @@ def test_every_option_reaches_the_params():
     assert float(p.env.reward.timeout) == -5.0 and p.goals.tolist() == [[5, 6]]
     (d,) = specs("+exp=drift", "env.drift_interval=5", "selection=softmax")
     assert int(d.base.drift_interval) == 5 and d.constants["drift_interval"] == 5
-    assert d.base.selection.rule == "softmax"
+    assert d.base.selection.rule.name == "softmax"
 
 
 @pytest.mark.parametrize(
@@ -155,7 +155,7 @@ def test_parts_compose_with_the_command_line_and_their_own_overrides():
     assert [s.name for s in got] == ["baseline", "bias_ties"]
     base, ties = got
     assert base.seeds == 4 and ties.seeds == 3  # the part's own setting wins
-    assert ties.base.selection.random_ties and ties.base.selection.rule == "cumulative"
+    assert ties.base.selection.random_ties and ties.base.selection.rule.name == "cumulative"
     assert ties.constants["experiment"] == "bias_ties"
     assert "selection.random_ties=true" in ties.overrides
 

@@ -1,9 +1,10 @@
-"""The fast engine computes exactly what the plain episode-by-episode scan of SPEC.md computes.
+"""The fast engine computes exactly what the readable reference rollout computes.
 
-The reference below is the engine as first written: every episode a ``lax.scan`` over
-``max_steps`` masked steps, its random numbers drawn up front by ``draw_noise``, built from the
-public kernels. The engine (one flat step loop per run, batched loops of groups of runs, tables,
-fences, a carried Q row) must give bit-identical metrics and Q-tables, whatever the grouping,
+The reference (:mod:`mtjax.engine.reference`) plays every episode as a ``lax.scan`` over
+``max_steps`` masked steps, its random numbers drawn up front by ``draw_noise``, over the public
+kernels and the run's rules. The engine (one flat step loop per run, batched loops of groups of
+runs, tables, fences, a carried Q row, prepared teacher rows) must give bit-identical metrics
+and Q-tables for every built-in rule and option, for user rules, and whatever the grouping,
 stretch or chunk length.
 """
 
@@ -17,140 +18,106 @@ import numpy as np
 import pytest
 
 import mtjax
-from mtjax.core import env as gw
-from mtjax.core.selection import credit, select
-from mtjax.core.types import replace
+from mtjax.core.qlearning import greedy
 from mtjax.engine.execute import experiment_keys, run_block
 from mtjax.engine.grid import product, run_keys, stack
-from mtjax.engine.rollout import (
-    CONSULT,
-    EXPLORE,
-    OWN_TIE,
-    RANDOM_ACTION,
-    RIGHT,
-    SELECT_TIE,
-    TEACHER_TIE,
-    EpisodeMetrics,
-    RunState,
-    draw_noise,
-    episode_goal,
-    init_state,
-)
-from mtjax.engine.training import train_shared
+from mtjax.engine.reference import reference_run
+from mtjax.engine.training import train_per_run, train_shared
+
+SP, AP = mtjax.selection_params, mtjax.advice_params
+RHO_OMEGA = {"rho": [0.3, 1.0], "omega": [0.2, 0.9]}
 
 
-def reference_episode(key, state: RunState, ep, params, teachers):
-    """One episode as ``max_steps`` masked steps over its bulk-drawn noise."""
-    agent, env = params.agent, replace(params.env, goal=episode_goal(ep, params))
-    noise = draw_noise(key, params, teachers is not None and params.selection.rule == "goal")
-    eps = mtjax.epsilon(ep, agent)
-    n_teachers = state.scores.total.shape[0]
-
-    def step(c, xs):
-        u, z = xs
-        pos, t, q, scores, done, ret, advised = c
-        active = ~done
-        q_s = q[pos]
-        action = mtjax.epsilon_greedy(
-            q_s, eps, u[EXPLORE], u[RANDOM_ACTION], u[OWN_TIE], agent.random_ties
-        )
-        idx, consulted = jnp.int32(0), jnp.bool_(False)
-        if teachers is not None:
-            seen = mtjax.perceived_goal(env.goal, params.advice.sigma, z)
-            idx = select(params.selection, scores, seen, teachers.goal, u[SELECT_TIE])
-            advice = mtjax.advise(
-                teachers.q[idx, pos],
-                u[RIGHT],
-                u[TEACHER_TIE],
-                params.advice.omega,
-                agent.random_ties,
-            )
-            consulted = u[CONSULT] < params.advice.rho
-            action = jnp.where(consulted, advice, action)
-        nxt, reward, term, trunc = gw.step(gw.EnvState(pos, t), action, env)
-        no_boot = term | (trunc & ~agent.bootstrap_timeout)
-        q = mtjax.q_update(q, pos, action, reward, nxt.pos, no_boot, agent, active)
-        if teachers is not None:
-            profile = jax.tree.map(lambda leaf: leaf[idx], teachers.reward)
-            r_teacher = gw.transition_reward(term, trunc, profile)
-            credited = active & (consulted | params.selection.credit_selected)
-            scores = credit(scores, idx, r_teacher, credited)
-            hit = (jnp.arange(n_teachers) == idx) & consulted & active
-            advised = advised + hit.astype(jnp.int32)
-        pos, t = jnp.where(active, nxt.pos, pos), jnp.where(active, nxt.t, t)
-        ret = ret + jnp.where(active, reward, 0.0)
-        return (pos, t, q, scores, done | term | trunc, ret, advised), None
-
-    start = gw.reset(noise.start, env)
-    zero_advised = jnp.zeros((n_teachers,), jnp.int32)
-    init = (
-        start.pos,
-        start.t,
-        state.q,
-        state.scores,
-        jnp.bool_(False),
-        jnp.float32(0),
-        zero_advised,
-    )
-    (pos, t, q, scores, _, ret, advised), _ = jax.lax.scan(
-        step, init, (noise.uniforms, noise.goal_offset)
-    )
-    success = pos == gw.cell_index(env.goal, env.width)
-    return RunState(q, scores), EpisodeMetrics(ret, success, t, advised, scores.total)
+def _eps_mean(params, x, u):
+    """A user rule: ε-greedy over the mean credited reward, with an ε of its own."""
+    mean = x.scores.total / jnp.maximum(x.scores.count, 1.0)
+    rnd = jnp.floor(u[1] * mean.shape[0]).astype(jnp.int32)
+    return jnp.where(u[2] < params.extra["explore"], rnd, greedy(mean, u[0], True))
 
 
-@functools.partial(jax.jit, static_argnums=(3,))
-def reference_runs(keys, params, teachers, n_teachers):
-    """Every run of a stack, episode after episode, from a zero table."""
-
-    def one(key, p):
-        def body(s, ep):
-            return reference_episode(jax.random.fold_in(key, ep), s, ep, p, teachers)
-
-        episodes = jnp.arange(p.n_episodes, dtype=jnp.int32)
-        return jax.lax.scan(body, init_state(p, n_teachers), episodes)
-
-    return jax.vmap(one)(keys, params)
+def _confident(params, x, u, random_ties):
+    """A user advice rule: advise the best action only where the teacher's Q-gap is large."""
+    gap = jnp.max(x.teacher) - jnp.min(x.teacher)
+    action = greedy(x.teacher, u[0], random_ties)
+    return mtjax.Advised(action, gap >= params.extra["gap"], jnp.bool_(False))
 
 
-SP = mtjax.selection_params
+EPS_MEAN = mtjax.Selection(_eps_mean, uniforms=3, name="eps_mean")
+CONFIDENT = mtjax.Advice(prepare=lambda row: row, advise=_confident, uniforms=1, name="gap")
+STUDENT_REWARD = mtjax.Credit(lambda x: (x.r_student, x.advised), "student_reward")
+
 CASES = {
-    "drift": (mtjax.drift_run(n_episodes=14), {"rho": [0.3, 1.0], "omega": [0.2, 0.9]}, "drift"),
-    "bias": (mtjax.bias_run(n_episodes=14), {"rho": [0.3, 1.0], "omega": [0.2, 0.9]}, "bias"),
-    "baseline": (mtjax.drift_run(n_episodes=14, advice=mtjax.advice_params(rho=0.0)), {}, None),
-    "sigma": (mtjax.drift_run(n_episodes=10), {"sigma": [0.0, 1.5]}, "drift"),
+    "drift": (mtjax.drift_run(n_episodes=12), RHO_OMEGA, "drift"),
+    "bias": (mtjax.bias_run(n_episodes=12), RHO_OMEGA, "bias"),
+    "baseline": (mtjax.drift_run(n_episodes=12, advice=AP(rho=0.0)), {}, None),
+    "sigma": (mtjax.drift_run(n_episodes=8), {"sigma": [0.0, 1.5]}, "drift"),
+    "sigma_per_episode": (
+        mtjax.drift_run(n_episodes=8, advice=AP(sigma=1.0, sigma_per_episode=True)),
+        {"sigma": [1.0, 2.5]},
+        "drift",
+    ),
     "credit_selected_random_ties": (
         mtjax.bias_run(
-            n_episodes=10, selection=SP("cumulative", random_ties=True, credit_selected=True)
+            n_episodes=8, selection=SP("cumulative", random_ties=True, credit_selected=True)
         ),
         {"rho": [0.5]},
         "bias",
     ),
-    "lowest_ties_bootstrap_timeout_fixed_start": (
+    "lowest_ties_bootstrap_timeout": (
         mtjax.drift_run(
-            n_episodes=10,
+            n_episodes=8,
             max_steps=30,
             agent=mtjax.agent_params(random_ties=False, bootstrap_timeout=True),
         ),
         {"rho": [0.5]},
         "drift",
     ),
+    "softmax_lowest_ties": (
+        mtjax.bias_run(
+            n_episodes=8, selection=SP("softmax"), agent=mtjax.agent_params(random_ties=False)
+        ),
+        {"temperature": [0.5, 2.0]},
+        "bias",
+    ),
+    "user_rules": (
+        mtjax.bias_run(
+            n_episodes=8,
+            selection=SP(EPS_MEAN, credit=STUDENT_REWARD, extra={"explore": 0.2}),
+            advice=AP(rule=CONFIDENT, extra={"gap": 1.0}),
+        ),
+        {"explore": [0.0, 0.5], "gap": [0.5, 5.0]},
+        "bias",
+    ),
 }
+for _rule, _ties in (("mean", True), ("ucb", False), ("risk", True)):  # cumulative: above
+    CASES[f"{_rule}_random_ties_{_ties}"] = (
+        mtjax.bias_run(n_episodes=8, selection=SP(_rule, random_ties=_ties)),
+        {"rho": [0.7]},
+        "bias",
+    )
+CASES["goal_score_rule_under_drift"] = (
+    mtjax.drift_run(n_episodes=8, selection=SP("cumulative")),
+    {"rho": [0.7]},
+    "drift",
+)
 
 
 @functools.cache
-def case(name: str):
+def case(name: str, per_run: bool = False):
     base, axes, kind = CASES[name]
-    params, seed_index = stack(base, product(axes), 3)
+    params, seed_index = stack(base, product(axes, base), 3)
     runs_root, teachers_root = experiment_keys(3)
     keys = run_keys(runs_root, params, seed_index)
     teachers = None
     if kind is not None:
         profiles = mtjax.drift_specialists() if kind == "drift" else mtjax.bias_profiles()
-        teachers = train_shared(teachers_root, profiles, base, 60)
-    n_teachers = 0 if teachers is None else teachers.q.shape[0]
-    state, metrics = reference_runs(keys, params, teachers, n_teachers)
-    return keys, params, teachers, jax.device_get((state, metrics))
+        if per_run:
+            teachers = train_per_run(keys, profiles, params, 40)
+        else:
+            teachers = train_shared(teachers_root, profiles, base, 60)
+    t_axis = 0 if per_run else None
+    reference = jax.jit(jax.vmap(reference_run, in_axes=(0, 0, t_axis)))
+    return keys, params, teachers, jax.device_get(reference(keys, params, teachers))
 
 
 def assert_same(got, want):
@@ -168,7 +135,12 @@ def test_batched_engine_equals_the_reference_scan(name):
     assert_same(run_block(keys, params, teachers), want)
 
 
-@pytest.mark.parametrize("name", ["bias"])
+def test_per_run_teachers_equal_the_reference_scan():
+    keys, params, teachers, want = case("bias", per_run=True)
+    assert_same(run_block(keys, params, teachers, per_run_teachers=True), want)
+
+
+@pytest.mark.parametrize("name", ["bias", "user_rules"])
 def test_one_run_alone_equals_the_reference_scan(name):
     keys, params, teachers, want = case(name)
     run = jax.jit(mtjax.run)
@@ -178,7 +150,22 @@ def test_one_run_alone_equals_the_reference_scan(name):
 
 
 @pytest.mark.parametrize(("group", "stretch", "chunk"), [(1, 100, None), (5, 4, 5)])
-def test_grouping_stretches_and_chunks_change_nothing(group, stretch, chunk):
-    keys, params, teachers, want = case("bias")
+@pytest.mark.parametrize("name", ["bias", "user_rules"])
+def test_grouping_stretches_and_chunks_change_nothing(name, group, stretch, chunk):
+    keys, params, teachers, want = case(name)
     got = run_block(keys, params, teachers, group=group, chunk=chunk, stretch=stretch)
     assert_same(got, want)
+
+
+def test_the_counted_wrong_advice_is_the_wrong_branch():
+    """wrong_advice counts advised steps whose accuracy coin came up wrong: ω = 1 gives none,
+    ω = 0.2 about 80% of the advised steps."""
+    _, _, _, (_, metrics) = case("bias")
+    wrong, advised = metrics.counts[..., 0], metrics.advised.sum(-1)
+    omega = np.repeat(np.asarray(product(RHO_OMEGA)["omega"]), 3)
+    assert (wrong <= advised).all()
+    assert wrong[omega == 0.9].sum() < wrong[omega == 0.2].sum()
+    share = wrong[omega == 0.2].sum() / advised[omega == 0.2].sum()
+    n = int(advised[omega == 0.2].sum())
+    half = 5 * np.sqrt(0.8 * 0.2 / n)
+    assert abs(share - 0.8) < half

@@ -269,6 +269,7 @@ def test_to_dataframe_has_one_row_per_run_and_episode():
         "length",
         "advised",
         *names,
+        "wrong_advice",
     ]
     assert len(frame) == 4 * 3 * 20
     assert not frame.duplicated(["rho", "omega", "seed", "episode"]).any()

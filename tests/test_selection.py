@@ -10,8 +10,8 @@ import pytest
 from conftest import assert_share
 
 import mtjax
+from mtjax.core.credit import init_scores
 from mtjax.core.env import RewardProfile
-from mtjax.core.selection import init_scores
 
 N_DRAWS = 20_000
 DRIFT_GOALS = jnp.array([(0, 0), (0, 9), (9, 0), (9, 9), (5, 5)], jnp.int32)

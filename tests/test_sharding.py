@@ -9,6 +9,8 @@ import textwrap
 
 import numpy as np
 
+from mtjax.engine.results import METRICS
+
 SCRIPT = textwrap.dedent(
     """
     import sys
@@ -48,6 +50,6 @@ def _run(devices: int, path) -> dict[str, np.ndarray]:
 def test_one_and_two_devices_give_identical_results(tmp_path):
     # 9 runs per grid: 2 devices need the run axis padded to 10, so padding is exercised too
     one, two = _run(1, tmp_path / "one.npz"), _run(2, tmp_path / "two.npz")
-    assert one.keys() == two.keys() and len(one) == 10
+    assert one.keys() == two.keys() and len(one) == 2 * len(METRICS)
     for key in one:
         np.testing.assert_array_equal(one[key], two[key], err_msg=key)

@@ -1,9 +1,10 @@
 """Tidy tables from per-episode results: one row per run, per configuration, per episode.
 
 Input is the engine's ``episodes`` frame: one row per run and episode, with the configuration
-keys, ``seed``, ``episode``, ``return``, ``success``, ``length``, ``advised`` and
-``advised_T0`` ... ``advised_T{n-1}``. A run is identified by the keys plus ``seed``. Success
-rates stay fractions in [0, 1] here; figures turn them into percentages.
+keys, ``seed``, ``episode``, ``return``, ``success``, ``length``, ``advised``,
+``advised_T0`` ... ``advised_T{n-1}`` and the counters of :data:`mtjax.engine.metrics.COUNTERS`.
+A run is identified by the keys plus ``seed``. Success rates stay fractions in [0, 1] here;
+figures turn them into percentages.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from collections.abc import Collection, Sequence
 import numpy as np
 import pandas as pd
 from scipy import stats as sps
+
+from mtjax.engine.metrics import COUNTERS, share_column
 
 DEFAULT_KEYS: tuple[str, ...] = ("experiment", "rho", "omega", "sigma", "drift_interval")
 NO_DRIFT: frozenset[str] = frozenset({"bias"})  # experiments with a single fixed goal
@@ -119,7 +122,7 @@ def run_table(
     """
     run_keys = [*present_keys(episodes, keys), "seed"]
     run, order = _runs_in_episode_order(episodes, run_keys)
-    counts = ["advised", *teacher_columns(episodes)]
+    counts = ["advised", *teacher_columns(episodes), *counter_columns(episodes)]
     values = ["episode", "return", "success", "length", *counts]
     # only the columns aggregated, in run-then-episode order, grouped by one integer run id
     ordered = pd.DataFrame({c: episodes[c].take(order).reset_index(drop=True) for c in values})
@@ -136,7 +139,7 @@ def run_table(
     firsts = episodes.iloc[order[starts]]  # a row of every run, runs in key order
     runs.index = pd.MultiIndex.from_frame(firsts[run_keys])
     runs["advised_share"] = runs["advised"] / runs["steps"].where(runs["steps"] > 0)
-    runs = _add_shares(runs)
+    runs = _add_counter_shares(_add_shares(runs))
     runs["recovery_episodes"] = _run_recoveries(
         ordered["success"].to_numpy(bool), firsts, sizes, starts, no_drift
     )
@@ -221,6 +224,20 @@ def _add_shares(frame: pd.DataFrame) -> pd.DataFrame:
     return frame.join(shares)
 
 
+def counter_columns(frame: pd.DataFrame) -> list[str]:
+    """The columns of :data:`mtjax.engine.metrics.COUNTERS` that ``frame`` has."""
+    return [c.name for c in COUNTERS if c.name in frame.columns]
+
+
+def _add_counter_shares(frame: pd.DataFrame) -> pd.DataFrame:
+    """``{name}_share``: each counter's total over its ``share_of`` total (NaN where 0)."""
+    for c in COUNTERS:
+        if c.share_of and c.name in frame.columns:
+            total = frame[c.share_of]
+            frame[share_column(c)] = frame[c.name] / total.where(total > 0)
+    return frame
+
+
 def selection_diversity(shares: np.ndarray) -> float | np.ndarray:
     """Normalised Shannon entropy of teacher shares: 0 one teacher only, 1 uniform.
 
@@ -256,7 +273,7 @@ def summary_table(runs: pd.DataFrame, keys: Sequence[str] = DEFAULT_KEYS) -> pd.
         entropy of those shares) and ``recovery_episodes`` (mean over runs, ignoring NaN).
     """
     grouped = runs.groupby(present_keys(runs, keys), sort=True, dropna=False)
-    counts = ["steps", "advised", *teacher_columns(runs)]
+    counts = ["steps", "advised", *teacher_columns(runs), *counter_columns(runs)]
     summary = grouped.agg(
         n_runs=("seed", "size"),
         mean_return=("mean_return", "mean"),
@@ -267,7 +284,7 @@ def summary_table(runs: pd.DataFrame, keys: Sequence[str] = DEFAULT_KEYS) -> pd.
         recovery_episodes=("recovery_episodes", "mean"),
     ).join(grouped[counts].sum())
     summary["advised_share"] = summary["advised"] / summary["steps"].where(summary["steps"] > 0)
-    summary = _add_shares(summary)
+    summary = _add_counter_shares(_add_shares(summary))
     share_cols = teacher_columns(summary, SHARE_PREFIX)
     summary["selection_diversity"] = [
         selection_diversity(r) for r in summary[share_cols].to_numpy()

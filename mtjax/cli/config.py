@@ -190,7 +190,7 @@ class ExperimentSpec:
     @property
     def uses_scores(self) -> bool:
         """Whether teachers are chosen by credited reward (so their rewards matter)."""
-        return self.teachers is not None and self.base.selection.rule != "goal"
+        return self.teachers is not None and self.base.selection.rule.name != "goal"
 
     def reward_parameters(self) -> dict[str, list[float]] | None:
         """Each teacher's reward parameters and ε_0, for correlating with selection shares."""

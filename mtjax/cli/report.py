@@ -69,7 +69,9 @@ def _figure_plan(spec: ExperimentSpec, baseline: str | None) -> list[tuple[str, 
     if spec.teachers is None and spec.drifts:
         tau = spec.constants["drift_interval"]
         plan.append(("baseline_curve", lambda p, c, s, r: fig.baseline_curve(c, p, tau, 20, name)))
-    if _grid(spec, "sigma") >= 2 and spec.base.selection.rule == "goal":  # σ blurs goal rule only
+    if (
+        _grid(spec, "sigma") >= 2 and spec.base.selection.rule.name == "goal"
+    ):  # σ blurs goal rule only
         plan.append(("sigma", lambda p, c, s, r: fig.sigma_sweep(s, p, name)))
     return plan
 
@@ -126,7 +128,9 @@ def _experiments(inputs: ReportInputs) -> str:
         rows.append(
             {
                 "experiment": s.name,
-                "selection": s.base.selection.rule if s.teachers is not None else "(no teachers)",
+                "selection": s.base.selection.rule.name
+                if s.teachers is not None
+                else "(no teachers)",
                 "teachers": s.teachers.n_teachers if s.teachers is not None else 0,
                 "configurations": s.n_configs,
                 "seeds": s.seeds,

@@ -1,31 +1,62 @@
-"""The stochastic advice mechanism: availability ρ, accuracy ω, goal-perception noise σ."""
+"""The stochastic advice mechanism: availability ρ, accuracy ω, goal-perception noise σ.
+
+What a consulted teacher advises is a plug-in value, an :class:`Advice`: ``prepare`` summarises
+one teacher row once per (teacher, state) before a run, and ``advise`` turns the selected
+teacher's summary in the student's state, the student's own row and choice, and the uniforms it
+declares into an :class:`Advised` action. The spec's rule (:data:`OMEGA`: right with probability
+ω, else the teacher's worst action) is one instance; the engine draws the consultation coin
+(availability ρ) itself, so every rule is consulted with probability ρ.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
+from typing import Any, NamedTuple
+
 import jax.numpy as jnp
 
-from mtjax.core.qlearning import greedy, row_max
-from mtjax.core.types import Array, pytree_dataclass, static_field
+from mtjax.core.qlearning import row_max
+from mtjax.core.types import Array, mechanism_repr, pytree_dataclass, static_field
 
 
-@pytree_dataclass
-class AdviceParams:
-    """How often a teacher is consulted, how often it is right, how well it sees the goal."""
+class AdviceInputs(NamedTuple):
+    """What an advice rule may read at a step."""
 
-    rho: Array  # () float32 probability that the selected teacher is consulted
-    omega: Array  # () float32 probability that consulted advice is right
-    sigma: Array  # () float32 std of the perceived goal's offset, in cells
-    sigma_per_episode: bool = static_field(False)  # True: one offset per episode, not per step
+    teacher: Any  # ``prepare`` of the selected teacher's row in the student's state
+    student_row: Array  # (n_actions,) float32 the student's Q-values in its state
+    own_action: Array  # () int32 the action the student's ε-greedy rule takes
 
 
-def advice_params(
-    rho: float = 0.8, omega: float = 0.8, sigma: float = 0.0, *, sigma_per_episode: bool = False
-) -> AdviceParams:
-    """Builds :class:`AdviceParams` of float32 scalars."""
-    f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
-    return AdviceParams(
-        rho=f(rho), omega=f(omega), sigma=f(sigma), sigma_per_episode=sigma_per_episode
-    )
+class Advised(NamedTuple):
+    """A rule's answer at a step."""
+
+    action: Array  # () int32 the advised action
+    offered: Array  # () bool whether the teacher offers advice at all
+    wrong: Array  # () bool the advice is the deliberately wrong action
+
+
+class Advice(NamedTuple):
+    """An advice rule: what a consulted teacher tells the student.
+
+    Attributes:
+      prepare: ``(q_row) -> summary``: a pytree of arrays summarising one teacher row
+        ((n_actions,) float32), computed once per teacher and state before a run, so a step
+        reads the summary instead of the row.
+      advise: ``(params, inputs, u, random_ties) -> Advised``, where ``params`` is the run's
+        :class:`AdviceParams`, ``inputs`` an :class:`AdviceInputs`, ``u`` the ``(uniforms,)``
+        float32 uniforms of this step and ``random_ties`` the run's (static) tie rule.
+      uniforms: how many uniforms per step ``advise`` reads; the engine draws only those.
+      name: shown in errors and reports.
+      ranges: ``(key, low, high)`` allowed values of the rule's own numbers in ``extra``.
+    """
+
+    prepare: Callable[[Array], Any]
+    advise: Callable[[Any, AdviceInputs, Array, bool], Advised]
+    uniforms: int = 0
+    name: str = "custom"
+    ranges: tuple[tuple[str, float, float], ...] = ()
+
+    __repr__ = mechanism_repr
 
 
 def perceived_goal(goal: Array, sigma: Array, z: Array) -> Array:
@@ -46,9 +77,7 @@ def advise(q_s: Array, u_right: Array, u_tie: Array, omega: Array, random_ties: 
     Returns:
       () int32 advised action.
     """
-    best = greedy(q_s, u_tie, random_ties)
-    worst = greedy(-q_s, u_tie, random_ties)
-    return jnp.where(u_right < omega, best, worst)
+    return advise_extremes(extremes(q_s), u_right, u_tie, omega, random_ties)
 
 
 def extremes(q_s: Array) -> Array:
@@ -84,3 +113,56 @@ def advise_extremes(
     best = _pick_tie(packed & 0x7FF, u_tie, random_ties)
     worst = _pick_tie(packed >> 11, u_tie, random_ties)
     return jnp.where(u_right < omega, best, worst)
+
+
+def _omega(params: AdviceParams, x: AdviceInputs, u: Array, random_ties: bool) -> Advised:
+    action = advise_extremes(x.teacher, u[0], u[1], params.omega, random_ties)
+    return Advised(action, offered=jnp.bool_(True), wrong=u[0] >= params.omega)
+
+
+# The spec's advice: argmax with probability ω, else argmin (ties by the run's rule). It reads a
+# teacher's row as its packed extremes, one int32, because a step then gathers one word instead
+# of a row of four floats and finds no reduction to run (docs/PERFORMANCE.md).
+OMEGA = Advice(prepare=extremes, advise=_omega, uniforms=2, name="omega")
+
+
+@pytree_dataclass
+class AdviceParams:
+    """How often a teacher is consulted, how often it is right, how well it sees the goal."""
+
+    rho: Array  # () float32 probability that the selected teacher is consulted
+    omega: Array  # () float32 probability that consulted advice is right
+    sigma: Array  # () float32 std of the perceived goal's offset, in cells
+    sigma_per_episode: bool = static_field(False)  # True: one offset per episode, not per step
+    rule: Advice = static_field(OMEGA)  # what a consulted teacher advises
+    extra: Any = ()  # a user rule's own numbers: a dict of () float32 leaves (sweep axes)
+
+
+def advice_params(
+    rho: float = 0.8,
+    omega: float = 0.8,
+    sigma: float = 0.0,
+    *,
+    sigma_per_episode: bool = False,
+    rule: Advice = OMEGA,
+    extra: Mapping[str, float] | None = None,
+) -> AdviceParams:
+    """Builds :class:`AdviceParams` of float32 scalars.
+
+    Args:
+      rho: availability, the probability that the selected teacher is consulted.
+      omega: accuracy of :data:`OMEGA` advice.
+      sigma: std of the perceived goal's offset, in cells.
+      sigma_per_episode: one offset per episode instead of one per step.
+      rule: an :class:`Advice` of one's own (default the spec's).
+      extra: the numbers of a user's rule (each a sweepable axis of that name).
+    """
+    f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+    return AdviceParams(
+        rho=f(rho),
+        omega=f(omega),
+        sigma=f(sigma),
+        sigma_per_episode=sigma_per_episode,
+        rule=rule,
+        extra={k: f(v) for k, v in extra.items()} if extra else (),
+    )

@@ -32,3 +32,17 @@ def static_field(default: Any = dataclasses.MISSING) -> Any:
 def replace(obj: T, **changes: Any) -> T:
     """``dataclasses.replace``, re-exported so kernels need one import."""
     return dataclasses.replace(obj, **changes)
+
+
+def mechanism_repr(value: tuple) -> str:
+    """A repr of a mechanism (a NamedTuple of functions and settings) that is the same in every
+    process: functions by module and qualified name, not by address. Checkpoints are stamped
+    with it, so a resumed run must see the same text."""
+
+    def show(x: Any) -> str:
+        if callable(x):
+            return f"{getattr(x, '__module__', '?')}.{getattr(x, '__qualname__', repr(x))}"
+        return repr(x)
+
+    fields = ", ".join(f"{k}={show(v)}" for k, v in zip(value._fields, value, strict=True))
+    return f"{type(value).__name__}({fields})"

@@ -20,14 +20,14 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from mtjax.core.credit import Scores
 from mtjax.core.errors import ConfigError
-from mtjax.core.selection import Scores
 from mtjax.engine.execute import Progress
 from mtjax.engine.io import atomic_path
 from mtjax.engine.rollout import EpisodeMetrics, RunState
 
 _STATE = jax.tree.structure(RunState(q=0, scores=Scores(0, 0, 0)))
-_METRICS = jax.tree.structure(EpisodeMetrics(0, 0, 0, 0, 0))
+_METRICS = jax.tree.structure(EpisodeMetrics(*[0] * len(EpisodeMetrics._fields)))
 
 
 def fingerprint(*parts) -> str:

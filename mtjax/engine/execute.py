@@ -192,7 +192,9 @@ def _advance(
     t_axis = 0 if per_run else None
     table = lambda k, p, t: stretch_table(k, first, p, n, t)  # noqa: E731
     tables = jax.vmap(table, in_axes=(0, 0, t_axis))(keys, params, teachers)
-    lookup = jax.vmap(teacher_lookup)(teachers) if per_run else teacher_lookup(teachers)
+    rule = params.advice.rule  # static: the same for every lane
+    lookup_one = functools.partial(teacher_lookup, rule=rule)
+    lookup = jax.vmap(lookup_one)(teachers) if per_run else lookup_one(teachers)
     n_devices = 1 if mesh is None else mesh.size
     n_groups = keys.shape[0] // n_devices // (group or keys.shape[0] // n_devices)
     play = functools.partial(

@@ -40,11 +40,40 @@ AXES: dict[str, tuple[str, ...]] = {
 }
 
 
+PLUGIN_GROUPS = ("selection", "advice")  # whose ``extra`` numbers are axes of their own name
+
+
+def axis_path(name: str, params: RunParams | None = None) -> tuple[str, ...]:
+    """Where axis ``name`` lives in :class:`RunParams`: a built-in axis of :data:`AXES`, or a
+    number in ``params.selection.extra`` / ``params.advice.extra`` (a user rule's own)."""
+    if name in AXES:
+        return AXES[name]
+    for group in PLUGIN_GROUPS if params is not None else ():
+        extra = getattr(params, group).extra
+        if isinstance(extra, Mapping) and name in extra:
+            return (group, "extra", name)
+    mine = [] if params is None else plugin_axes(params)
+    raise KeyError(f"unknown sweep axis {name!r}; known axes: {sorted(AXES) + mine}")
+
+
+def plugin_axes(params: RunParams) -> list[str]:
+    """The axis names that ``params``' selection and advice rules bring (their ``extra``)."""
+    names = []
+    for group in PLUGIN_GROUPS:
+        extra = getattr(params, group).extra
+        names += list(extra) if isinstance(extra, Mapping) else []
+    return names
+
+
+def _child(node, part: str):
+    return node[part] if isinstance(node, Mapping) else getattr(node, part)
+
+
 def get_axis(params: RunParams, name: str) -> Array:
     """The value of axis ``name`` in ``params``."""
     node = params
-    for part in _path(name):
-        node = getattr(node, part)
+    for part in axis_path(name, params):
+        node = _child(node, part)
     return node
 
 
@@ -52,27 +81,23 @@ def set_axis(params: RunParams, name: str, value) -> RunParams:
     """A copy of ``params`` with axis ``name`` set to ``value`` (any leading batch shape)."""
 
     def put(node, path):
-        if len(path) == 1:
-            old = getattr(node, path[0])
-            return replace(node, **{path[0]: jnp.asarray(value, old.dtype)})
-        return replace(node, **{path[0]: put(getattr(node, path[0]), path[1:])})
+        child = _child(node, path[0])
+        new = jnp.asarray(value, child.dtype) if len(path) == 1 else put(child, path[1:])
+        if isinstance(node, Mapping):
+            return {**node, path[0]: new}
+        return replace(node, **{path[0]: new})
 
-    return put(params, _path(name))
-
-
-def _path(name: str) -> tuple[str, ...]:
-    if name not in AXES:
-        raise KeyError(f"unknown sweep axis {name!r}; known axes: {sorted(AXES)}")
-    return AXES[name]
+    return put(params, axis_path(name, params))
 
 
-def product(axes: Mapping[str, Sequence[float]]) -> pd.DataFrame:
+def product(axes: Mapping[str, Sequence[float]], base: RunParams | None = None) -> pd.DataFrame:
     """The Cartesian product of named axis values: one row per configuration.
 
-    Later axes vary fastest, so ``{"rho": ..., "omega": ...}`` lists ω within each ρ.
+    Later axes vary fastest, so ``{"rho": ..., "omega": ...}`` lists ω within each ρ. Axes of a
+    user rule's own numbers need the ``base`` params that carry the rule.
     """
     for name in axes:
-        _path(name)
+        axis_path(name, base)
     rows = list(itertools.product(*[list(v) for v in axes.values()]))
     return pd.DataFrame(rows, columns=list(axes)) if axes else pd.DataFrame(index=[0])
 

@@ -7,13 +7,20 @@ import dataclasses
 import numpy as np
 import pandas as pd
 
-METRICS = ("return", "success", "length", "advised", "scores")
+from mtjax.engine.metrics import COUNTER_NAMES
+
+METRICS = ("return", "success", "length", "advised", "scores", *COUNTER_NAMES)
 
 
 def named_metrics(metrics) -> dict[str, np.ndarray]:
-    """An ``EpisodeMetrics`` as arrays named by :data:`METRICS` (``ret`` is ``return``)."""
+    """An ``EpisodeMetrics`` as arrays named by :data:`METRICS` (``ret`` is ``return``; each
+    counter of :data:`mtjax.engine.metrics.COUNTERS` by its name)."""
     fields = ("ret", "success", "length", "advised", "scores")
-    return {name: np.asarray(getattr(metrics, f)) for name, f in zip(METRICS, fields, strict=True)}
+    pairs = zip(METRICS[: len(fields)], fields, strict=True)
+    named = {name: np.asarray(getattr(metrics, f)) for name, f in pairs}
+    counts = np.asarray(metrics.counts)
+    named.update({name: counts[..., i] for i, name in enumerate(COUNTER_NAMES)})
+    return named
 
 
 @dataclasses.dataclass(frozen=True)
@@ -25,7 +32,9 @@ class GridResult:
       metrics: ``return`` (float32), ``success`` (bool), ``length`` (int32) of shape
         (n_configs, n_seeds, n_episodes); ``advised`` (int32, advised steps per teacher) and
         ``scores`` (float32, each teacher's selection score at the episode's end) of shape
-        (n_configs, n_seeds, n_episodes, n_teachers).
+        (n_configs, n_seeds, n_episodes, n_teachers); each counter of
+        :data:`mtjax.engine.metrics.COUNTERS` (int32, e.g. ``wrong_advice``) of shape
+        (n_configs, n_seeds, n_episodes).
       finite: (n_configs, n_seeds) bool, False where a run's Q-table or scores went non-finite.
       teacher_names: display names of the teachers.
     """
@@ -52,7 +61,7 @@ class GridResult:
 
         Columns: ``constants`` (e.g. ``experiment="drift"``, or values of axes that were not
         swept), the swept axes, ``seed``, ``episode``, ``return``, ``success``, ``length``,
-        ``advised`` and ``advised_T0`` … ``advised_T{n-1}``.
+        ``advised``, ``advised_T0`` … ``advised_T{n-1}`` and the counters (``wrong_advice``).
         """
         n_configs, n_seeds = self.metrics["return"].shape[:2]
         flat = {k: v.reshape(n_configs * n_seeds, *v.shape[2:]) for k, v in self.metrics.items()}
@@ -93,4 +102,6 @@ def episode_frame(
     frame["advised"] = advised.sum(axis=1)
     for i in range(advised.shape[1]):
         frame[f"advised_T{i}"] = advised[:, i]
+    for name in COUNTER_NAMES:
+        frame[name] = metrics[name].reshape(-1)
     return pd.DataFrame(frame)

@@ -18,18 +18,24 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from mtjax.core import env as gw
-from mtjax.core.advice import AdviceParams, advise_extremes, extremes, perceived_goal
+from mtjax.core.advice import Advice, AdviceInputs, AdviceParams, perceived_goal
+from mtjax.core.credit import CreditInputs, Scores, book, init_scores, ledger_of, scores_of
 from mtjax.core.qlearning import AgentParams, epsilon, epsilon_greedy, pick, q_update_value
-from mtjax.core.selection import Scores, SelectionParams, init_scores, select
+from mtjax.core.selection import SelectionParams, select
 from mtjax.core.teachers import Teachers
 from mtjax.core.types import Array, PRNGKey, pytree_dataclass, replace, static_field
 from mtjax.engine import prng
+from mtjax.engine.metrics import COUNTERS, StepFacts
 
-# Columns of an episode's (max_steps, N_UNIFORMS) block of uniforms.
+# Columns of an episode's (max_steps, N_UNIFORMS) block of uniforms. The advice rule's first
+# uniforms are RIGHT and TEACHER_TIE, the selection rule's first is SELECT_TIE; uniforms a rule
+# declares beyond those follow the block (see ``uniform_plan``).
 EXPLORE, RANDOM_ACTION, OWN_TIE, CONSULT, RIGHT, TEACHER_TIE, SELECT_TIE = range(7)
 N_UNIFORMS = 7
+ADVICE_COLUMNS, SELECTION_COLUMNS = (RIGHT, TEACHER_TIE), (SELECT_TIE,)
 
 # Words of a row of an episode table (see ``episode_table``).
 K_UNIFORM, K_GOAL, START, GOAL, GOAL_CELL, EPS, NEAREST = 0, 2, 4, 5, 7, 8, 9
@@ -60,12 +66,14 @@ class EpisodeMetrics(NamedTuple):
     length: Array  # () int32 steps taken
     advised: Array  # (n_teachers,) int32 advised steps per teacher
     scores: Array  # (n_teachers,) float32 each teacher's C_i when the episode ended
+    counts: Array  # (len(COUNTERS),) int32 the steps each of metrics.COUNTERS counted
 
 
 class EpisodeNoise(NamedTuple):
     start: Array  # () float32 uniform: the start cell
     uniforms: Array  # (max_steps, N_UNIFORMS) float32
     goal_offset: Array  # (max_steps, 2) float32 standard normal perceived-goal offsets
+    extra: Array  # (max_steps, n_extra) float32 the rules' uniforms beyond their columns
 
 
 class Play(NamedTuple):
@@ -78,10 +86,11 @@ class Play(NamedTuple):
     row: Array  # (n_actions,) float32 Q[pos], kept up to date so a step need not look it up
     t: Array  # () int32 steps taken in this episode
     ret: Array  # () float32 return so far
+    counts: Array  # (len(COUNTERS),) int32 this episode's counts so far
     now: Array  # (TABLE_WORDS,) uint32 the episode table's row of this episode
-    u: Array  # (len(_columns),) float32 this step's uniforms, the columns the program reads
+    u: Array  # (len(plan.offset),) float32 this step's uniforms, those uniform_plan draws
     z: tuple[Array, Array]  # () float32 this step's perceived-goal offset (row, col)
-    out: Array  # (n, 3) uint32 return (float bits), success and length of finished episodes
+    out: Array  # (n, 3 + len(COUNTERS)) uint32 return (float bits), success, length, counts
     books: Array  # (n, n_teachers, 4) float32 the ledger when each finished episode ended
 
 
@@ -107,7 +116,10 @@ def draw_noise(key: PRNGKey, params: RunParams, goal_noise: bool) -> EpisodeNois
         t = jnp.arange(steps, dtype=jnp.int32)[:, None]
         offset = _goal_offset(k_goal, t, params.advice.sigma_per_episode)
     start = prng.uniform(k_start, jnp.uint32(0))
-    return EpisodeNoise(start, prng.uniform(k_uniform, counters), offset)
+    n_extra = uniform_plan(params, True).n_extra
+    extra = jnp.arange(steps * n_extra, dtype=jnp.uint32).reshape(steps, n_extra)
+    extra = prng.uniform(k_uniform, extra + np.uint32(steps * N_UNIFORMS))
+    return EpisodeNoise(start, prng.uniform(k_uniform, counters), offset, extra)
 
 
 def _episode_keys(key: PRNGKey) -> tuple[Array, Array, Array]:
@@ -136,8 +148,8 @@ def episode_table(
 
     Returns:
       (n, TABLE_WORDS) uint32 rows: the uniform and goal-noise keys (two words each), the start
-      cell, the goal (row, col) and its cell, ε (float bits), and the teacher goal similarity
-      selects when the goal is seen exactly (0 without teachers).
+      cell, the goal (row, col) and its cell, ε (float bits), and the teacher selected when the
+      goal is seen exactly by a rule of :func:`per_episode_selection` (else 0).
     """
 
     def row(key, ep):
@@ -146,10 +158,10 @@ def episode_table(
         start = gw.reset(prng.uniform(k_start, jnp.uint32(0)), env).pos
         eps = jax.lax.bitcast_convert_type(epsilon(ep, params.agent), jnp.uint32)
         nearest = jnp.int32(0)
-        if teachers is not None and params.selection.rule == "goal":
+        if teachers is not None and per_episode_selection(params):
             seen = perceived_goal(env.goal, params.advice.sigma, jnp.zeros(2, jnp.float32))
             scores = init_scores(teachers.goal.shape[0])
-            nearest = select(params.selection, scores, seen, teachers.goal, jnp.float32(0))
+            nearest = select(params.selection, scores, seen, teachers.goal, jnp.zeros(0))
         cells = jnp.stack([start, *env.goal, gw.cell_index(env.goal, env.width)])
         words = [k_uniform, k_goal, cells.astype(jnp.uint32), eps[None]]
         return jnp.concatenate([*words, nearest.astype(jnp.uint32)[None]])
@@ -157,11 +169,18 @@ def episode_table(
     return jax.vmap(row)(keys, episodes)
 
 
-def teacher_lookup(teachers: Teachers | None) -> Array | None:
-    """(n_teachers, n_states) int32 :func:`mtjax.core.advice.extremes` of every teacher row."""
+def per_episode_selection(params: RunParams) -> bool:
+    """Whether the rule's choice is fixed within an episode when the goal is seen exactly: it
+    reads neither the scores nor uniforms (goal similarity)."""
+    rule = params.selection.rule
+    return not rule.reads_scores and rule.uniforms == 0
+
+
+def teacher_lookup(teachers: Teachers | None, rule: Advice):
+    """``rule.prepare`` of every teacher row: leaves with leading (n_teachers, n_states) axes."""
     if teachers is None:
         return None
-    return jax.vmap(jax.vmap(extremes))(teachers.q)
+    return jax.vmap(jax.vmap(rule.prepare))(teachers.q)
 
 
 def play_init(
@@ -173,16 +192,17 @@ def play_init(
     u, z = _draws(now, t, params, teachers, goal_noise)
     return Play(
         q=state.q,
-        ledger=jnp.stack([*state.scores, jnp.zeros_like(state.scores.total)], axis=-1),
+        ledger=ledger_of(state.scores),
         ep=jnp.int32(0),
         pos=now[START].astype(jnp.int32),
         row=state.q[now[START].astype(jnp.int32)],
         t=t,
         ret=jnp.float32(0.0),
+        counts=jnp.zeros((len(COUNTERS),), jnp.int32),
         now=now,
         u=u,
         z=z,
-        out=jnp.zeros((n, 3), jnp.uint32),
+        out=jnp.zeros((n, 3 + len(COUNTERS)), jnp.uint32),
         books=jnp.zeros((n, n_teachers, 4), jnp.float32),
     )
 
@@ -195,8 +215,13 @@ def _draws(now: Array, t: Array, params: RunParams, teachers, goal_noise: bool):
     output, which cost several times the rest of the step.
     """
     k_uniform = now[K_UNIFORM : K_UNIFORM + 2]
-    used = jnp.asarray(_columns(params, teachers), jnp.int32)
-    u = prng.uniform(k_uniform, (t * N_UNIFORMS + used).astype(jnp.uint32))
+    plan = uniform_plan(params, teachers is not None)
+    offset = jnp.asarray(plan.offset, jnp.int32)
+    if plan.n_extra:
+        counters = t * jnp.asarray(plan.stride, jnp.int32) + offset
+    else:
+        counters = t * N_UNIFORMS + offset
+    u = prng.uniform(k_uniform, counters.astype(jnp.uint32))
     z = (jnp.float32(0), jnp.float32(0))
     if goal_noise:
         row = jnp.int32(0) if params.advice.sigma_per_episode else t
@@ -205,22 +230,60 @@ def _draws(now: Array, t: Array, params: RunParams, teachers, goal_noise: bool):
     return u, z
 
 
-def _uniforms(c: Play, params: RunParams, teachers) -> list[Array]:
-    """This step's N_UNIFORMS uniforms by column (0 in the columns never drawn)."""
-    used = _columns(params, teachers)
-    return [c.u[used.index(j)] if j in used else jnp.float32(0) for j in range(N_UNIFORMS)]
+class UniformPlan(NamedTuple):
+    """The uniforms a program draws per step (static): the ``k``-th is element
+    ``t * stride[k] + offset[k]`` of the episode's stream at step ``t``."""
+
+    stride: tuple[int, ...]
+    offset: tuple[int, ...]
+    student: tuple[int, int, int | None]  # explore, random action, greedy tie
+    consult: int | None  # the availability coin
+    advice: tuple[int, ...]  # the advice rule's uniforms
+    selection: tuple[int, ...]  # the selection rule's uniforms
+    n_extra: int  # uniforms per step beyond the block's columns
 
 
-def _columns(params: RunParams, teachers) -> tuple[int, ...]:
-    """The uniform columns this program reads (static): the others are never drawn."""
+def uniform_plan(params: RunParams, with_teachers: bool) -> UniformPlan:
+    """Which uniforms a run reads, by position in the step's vector; the others are never drawn.
+
+    The student's, the availability coin's and each rule's first uniforms have fixed columns
+    of the (max_steps, N_UNIFORMS) block, so what one rule declares never moves another's
+    stream; a rule's uniforms beyond its columns follow the block, ``n_extra`` per step.
+    """
+    cols: list[tuple[int, int]] = []  # (stride, offset), in the order of the step's vector
+    extras: list[int] = []
+
+    def block(col: int) -> int:
+        cols.append((N_UNIFORMS, col))
+        return len(cols) - 1
+
+    def rule(n: int, reserved: tuple[int, ...]) -> tuple[int, ...]:
+        for k in range(n):
+            if k < len(reserved):
+                block(reserved[k])
+            else:
+                extras.append(len(cols))
+                cols.append((0, 0))  # set below, once n_extra is known
+        return tuple(range(len(cols) - n, len(cols)))
+
     ties = params.agent.random_ties
-    used = [EXPLORE, RANDOM_ACTION] + [OWN_TIE] * ties
-    if teachers is not None:
-        used += [CONSULT, RIGHT] + [TEACHER_TIE] * ties
-        sel = params.selection
-        if sel.rule == "softmax" or (sel.rule != "goal" and sel.random_ties):
-            used.append(SELECT_TIE)
-    return tuple(used)
+    student = (block(EXPLORE), block(RANDOM_ACTION), block(OWN_TIE) if ties else None)
+    consult, advice, selection = None, (), ()
+    if with_teachers:
+        consult = block(CONSULT)
+        advice = rule(params.advice.rule.uniforms, ADVICE_COLUMNS)
+        selection = rule(params.selection.rule.uniforms, SELECTION_COLUMNS)
+    for j, k in enumerate(extras):
+        cols[k] = (len(extras), params.env.max_steps * N_UNIFORMS + j)
+    stride, offset = zip(*cols, strict=True)
+    return UniformPlan(stride, offset, student, consult, advice, selection, len(extras))
+
+
+def _taken(c: Play, positions: tuple[int, ...]) -> Array:
+    """(len(positions),) float32 this step's uniforms at ``positions`` of the plan."""
+    if not positions:
+        return jnp.zeros((0,), jnp.float32)
+    return jnp.stack([c.u[k] for k in positions])
 
 
 def playing(c: Play) -> Array:
@@ -237,12 +300,9 @@ def play_result(c: Play) -> tuple[RunState, EpisodeMetrics]:
         length=c.out[:, 2].astype(jnp.int32),
         advised=jnp.diff(c.books[:, :, 3], axis=0, prepend=0.0).astype(jnp.int32),
         scores=c.books[:, :, 0],
+        counts=c.out[:, 3:].astype(jnp.int32),
     )
-    return RunState(q=c.q, scores=_scores(c.ledger)), metrics
-
-
-def _scores(ledger: Array) -> Scores:
-    return Scores(total=ledger[:, 0], count=ledger[:, 1], sq_total=ledger[:, 2])
+    return RunState(q=c.q, scores=scores_of(c.ledger)), metrics
 
 
 class Decision(NamedTuple):
@@ -252,6 +312,8 @@ class Decision(NamedTuple):
     action: Array  # () int32
     teacher: Array  # () int32 the selected teacher (-1 without teachers)
     consulted: Array  # () bool whether the selected teacher advised
+    offered: Array  # () bool whether the advice rule offered advice
+    wrong: Array  # () bool whether the advice was the rule's deliberately wrong action
 
 
 class Transition(NamedTuple):
@@ -274,23 +336,29 @@ def choose_teacher(c: Play, params: RunParams, teachers) -> Array:
     if teachers is None:
         return jnp.int32(-1)
     goal_seen = perceived_goal(_env(c, params).goal, params.advice.sigma, jnp.stack(c.z))
-    u = _uniforms(c, params, teachers)
-    return select(params.selection, _scores(c.ledger), goal_seen, teachers.goal, u[SELECT_TIE])
+    u = _taken(c, uniform_plan(params, True).selection)
+    return select(params.selection, scores_of(c.ledger), goal_seen, teachers.goal, u)
 
 
 def decide(c: Play, teacher: Array, params: RunParams, teachers, lookup) -> Decision:
     """The learner's action: its own ε-greedy choice, or the selected teacher's advice."""
-    agent, u = params.agent, _uniforms(c, params, teachers)
+    agent, plan = params.agent, uniform_plan(params, teachers is not None)
     eps = jax.lax.bitcast_convert_type(c.now[EPS], jnp.float32)
     q_s = c.row
-    own = epsilon_greedy(q_s, eps, u[EXPLORE], u[RANDOM_ACTION], u[OWN_TIE], agent.random_ties)
+    explore, random_action, tie = plan.student
+    u_tie = c.u[tie] if tie is not None else jnp.float32(0)
+    own = epsilon_greedy(q_s, eps, c.u[explore], c.u[random_action], u_tie, agent.random_ties)
     if teachers is None:
-        return Decision(q_s, own, teacher, jnp.bool_(False))
-    packed = lookup.reshape(-1)[teacher * params.env.n_states + c.pos]
-    omega = params.advice.omega
-    advice = advise_extremes(packed, u[RIGHT], u[TEACHER_TIE], omega, agent.random_ties)
-    consulted = u[CONSULT] < params.advice.rho
-    return Decision(q_s, jnp.where(consulted, advice, own), teacher, consulted)
+        no = jnp.bool_(False)
+        return Decision(q_s, own, teacher, no, no, no)
+    at = teacher * params.env.n_states + c.pos
+    summary = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:])[at], lookup)
+    rule = params.advice.rule
+    inputs = AdviceInputs(summary, q_s, own)
+    advice = rule.advise(params.advice, inputs, _taken(c, plan.advice), agent.random_ties)
+    consulted = advice.offered & (c.u[plan.consult] < params.advice.rho)
+    action = jnp.where(consulted, advice.action, own)
+    return Decision(q_s, action, teacher, consulted, advice.offered, advice.wrong)
 
 
 def transition(c: Play, d: Decision, params: RunParams, teachers, one: Array) -> Transition:
@@ -327,14 +395,18 @@ def advance(
     q = c.q.at[c.pos, d.action].set(value)
     stay = pos == c.pos
     row = jnp.where(stay & (jnp.arange(row.shape[0]) == d.action), value, row)
-    ledger = c.ledger
+    ledger, counts = c.ledger, c.counts
     if teachers is not None:
-        credited = active & (d.consulted | params.selection.credit_selected)
-        ledger = _book(ledger, d.teacher, e.r_teacher, d.consulted, credited)
+        inputs = CreditInputs(e.r_teacher, e.reward, d.consulted)
+        amount, booked = params.selection.credit.amount(inputs)
+        ledger = book(ledger, d.teacher, amount, active & booked, active & d.consulted)
+        facts = StepFacts(advised=d.consulted, offered=d.offered, wrong=d.wrong)
+        step_counts = [counter.count(facts) & active for counter in COUNTERS]
+        counts = counts + jnp.stack(step_counts).astype(jnp.int32)
     ret = c.ret + e.reward
     success = e.pos == c.now[GOAL_CELL].astype(jnp.int32)
     slot = jnp.where(active & ended, c.ep, n)  # out of range: dropped
-    out = c.out.at[slot].set(_episode_record(ret, success, e.t), mode="drop")
+    out = c.out.at[slot].set(_episode_record(ret, success, e.t, counts), mode="drop")
     books = c.books.at[slot].set(ledger, mode="drop") if teachers is not None else c.books
     keep = lambda new, old: jnp.where(active, new, old)  # noqa: E731
     zero = lambda x: jnp.where(restart, jnp.zeros_like(x), x)  # noqa: E731
@@ -348,6 +420,7 @@ def advance(
         row=row,
         t=t,
         ret=zero(keep(ret, c.ret)),
+        counts=zero(counts),
         now=now,
         u=u,
         z=z,
@@ -381,7 +454,7 @@ def play_step(
       The carry after the step; unchanged once the stretch is done.
     """
     one = jnp.minimum(c.t, 0) + 1  # 1, but not a constant XLA can see through (t >= 0)
-    if teachers is not None and params.selection.rule == "goal" and not goal_noise:
+    if teachers is not None and per_episode_selection(params) and not goal_noise:
         teacher = c.now[NEAREST].astype(jnp.int32)  # the goal is seen exactly: the table's
     else:
         teacher = fence(choose_teacher(c, params, teachers), one)
@@ -403,22 +476,16 @@ def fence(x: Array, one: Array) -> Array:
     return jax.lax.div(x, one)
 
 
-def _book(ledger: Array, teacher: Array, reward: Array, advised: Array, credited: Array) -> Array:
-    """:func:`mtjax.core.selection.credit` and the advised count, as one scatter into the ledger."""
-    index = jnp.where(credited, teacher, ledger.shape[0])  # out of range: dropped
-    row = jnp.stack([reward, jnp.float32(1.0), reward * reward, advised.astype(jnp.float32)])
-    return ledger.at[index].add(row, mode="drop")
-
-
-def _episode_record(ret: Array, success: Array, length: Array) -> Array:
-    """(3,) uint32 an episode's return (float bits), success and length."""
+def _episode_record(ret: Array, success: Array, length: Array, counts: Array) -> Array:
+    """(3 + len(COUNTERS),) uint32 an episode's return (float bits), success, length, counts."""
     bits = jax.lax.bitcast_convert_type(ret, jnp.uint32)
-    return jnp.stack([bits, success.astype(jnp.uint32), length.astype(jnp.uint32)])
+    head = jnp.stack([bits, success.astype(jnp.uint32), length.astype(jnp.uint32)])
+    return jnp.concatenate([head, counts.astype(jnp.uint32)])
 
 
 def goal_noise_needed(params: RunParams, teachers: Teachers | None) -> bool:
-    """Whether a run draws perceived-goal offsets: goal-similarity selection with teachers."""
-    return teachers is not None and params.selection.rule == "goal"
+    """Whether a run draws perceived-goal offsets: a rule that reads the goal, with teachers."""
+    return teachers is not None and params.selection.rule.reads_goal
 
 
 def play(
@@ -441,7 +508,7 @@ def play(
       The state after the last episode and (n, ...) metrics.
     """
     goal_noise = goal_noise_needed(params, teachers) if goal_noise is None else goal_noise
-    lookup = teacher_lookup(teachers)
+    lookup = teacher_lookup(teachers, params.advice.rule)
     step = lambda c: play_step(c, table, params, teachers, lookup, goal_noise)  # noqa: E731
     start = play_init(state, table, params, teachers, goal_noise)
     return play_result(jax.lax.while_loop(playing, step, start))

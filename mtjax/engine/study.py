@@ -23,6 +23,7 @@ from mtjax.engine.execute import (
     run_mesh,
 )
 from mtjax.engine.grid import product, run_keys, stack
+from mtjax.engine.mechanisms import check_mechanisms
 from mtjax.engine.results import GridResult, named_metrics
 from mtjax.engine.rollout import RunParams
 from mtjax.engine.training import train_per_run, train_shared
@@ -107,7 +108,7 @@ def prepare(
 ) -> Prepared:
     """Checks every input (before anything compiles), then stacks, keys and trains teachers."""
     axes = dict(axes or {})
-    check_axes(axes)
+    check_axes(axes, base)
     check_run_params(base)
     check_counts(
         **{"runs.seeds": seeds, "teachers.episodes": teacher_episodes, "runs.chunk": chunk},
@@ -115,7 +116,8 @@ def prepare(
     )
     if isinstance(teachers, TeacherProfiles):
         check_teachers(teachers, base.env.height, base.env.width)
-    configs = product(axes)
+    check_mechanisms(base, _n_teachers(teachers))
+    configs = product(axes, base)
     params, seed_index = stack(base, configs, seeds)
     runs_root, teachers_root = experiment_keys(seed)
     keys = run_keys(runs_root, params, seed_index)
@@ -184,6 +186,14 @@ def _result(configs, seeds, blocks: list[Block], names) -> GridResult:
     arrays = {k: v.reshape(*shape, *v.shape[1:]) for k, v in named_metrics(metrics).items()}
     finite = np.concatenate([b.finite for b in blocks]).reshape(shape)
     return GridResult(configs, arrays, finite, names)
+
+
+def _n_teachers(teachers) -> int:
+    if teachers is None:
+        return 0
+    if isinstance(teachers, TeacherProfiles):
+        return teachers.n_teachers
+    return teachers.q.shape[-3]
 
 
 def _names(teachers) -> tuple[str, ...]:

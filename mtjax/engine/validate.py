@@ -13,9 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from mtjax.core.errors import ConfigError, NumericalError
-from mtjax.core.selection import RULES
 from mtjax.core.teachers import TeacherProfiles
-from mtjax.engine.grid import AXES, get_axis
+from mtjax.engine.grid import AXES, PLUGIN_GROUPS, get_axis, plugin_axes
 from mtjax.engine.rollout import RunParams
 
 
@@ -72,12 +71,28 @@ AXIS_RULES: dict[str, tuple[str, Range]] = {
 assert set(AXIS_RULES) == set(AXES), "every sweep axis needs a validation rule"
 
 
-def check_axes(axes: Mapping[str, Sequence[float]]) -> None:
+def axis_rule(name: str, base: RunParams | None = None) -> tuple[str, Range] | None:
+    """(config key, allowed range) of axis ``name``: a built-in axis, or a number of the base's
+    selection or advice rule (its declared ``ranges``, else any finite number); None if unknown.
+    """
+    if name in AXIS_RULES:
+        return AXIS_RULES[name]
+    for group in PLUGIN_GROUPS if base is not None else ():
+        params = getattr(base, group)
+        if isinstance(params.extra, Mapping) and name in params.extra:
+            bounds = {k: (lo, hi) for k, lo, hi in params.rule.ranges}
+            return f"{group}.extra.{name}", Range(*bounds[name]) if name in bounds else FINITE
+    return None
+
+
+def check_axes(axes: Mapping[str, Sequence[float]], base: RunParams | None = None) -> None:
     """Every axis name is known and every value is in its range; no axis is empty."""
     for name, values in axes.items():
-        if name not in AXIS_RULES:
-            raise ConfigError(name, list(values), f"a sweep axis, one of {sorted(AXIS_RULES)}")
-        key, rule = AXIS_RULES[name]
+        found = axis_rule(name, base)
+        if found is None:
+            known = sorted(AXIS_RULES) + ([] if base is None else plugin_axes(base))
+            raise ConfigError(name, list(values), f"a sweep axis, one of {known}")
+        key, rule = found
         if isinstance(values, (str, bytes)) or not isinstance(values, Sequence | np.ndarray):
             raise ConfigError(key, values, "a list of numbers")
         if len(values) == 0:
@@ -111,9 +126,8 @@ def check_run_params(params: RunParams) -> None:
         check_cell("env.start", env.start, env.height, env.width)
         if any((np.asarray(env.start) == g).all() for g in goals):
             raise ConfigError("env.start", np.asarray(env.start).tolist(), "a cell that is no goal")
-    if params.selection.rule not in RULES:
-        raise ConfigError("selection.rule", params.selection.rule, f"one of {list(RULES)}")
-    for name, (key, rule) in AXIS_RULES.items():
+    for name in [*AXIS_RULES, *plugin_axes(params)]:
+        key, rule = axis_rule(name, params)
         rule.check(key, np.asarray(get_axis(params, name)).item())
 
 

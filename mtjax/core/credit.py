@@ -1,0 +1,96 @@
+"""How a teacher is credited: the running scores a selection rule reads, and the credit rule.
+
+A credit rule is a :class:`Credit`: a pure function of one step's :class:`CreditInputs` that
+says how much the selected teacher is credited and whether the step is booked at all. The
+scores live in a *ledger*, one row per teacher of ``(C_i, n_i, Σ r², advised)``, so that booking
+a step is one scatter of one row (:func:`book`); :func:`credit` is the same booking seen as
+:class:`Scores`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from mtjax.core.types import Array, mechanism_repr
+
+LEDGER_WORDS = 4  # C_i, n_i, Σ r², advised steps
+
+
+class Scores(NamedTuple):
+    total: Array  # (n_teachers,) float32 sum of credited rewards, C_i
+    count: Array  # (n_teachers,) float32 number of credited steps, n_i
+    sq_total: Array  # (n_teachers,) float32 sum of squared credited rewards
+
+
+class CreditInputs(NamedTuple):
+    """What a credit rule may read after a step on which a teacher was selected."""
+
+    r_teacher: Array  # () float32 the transition's reward under the teacher's own profile
+    r_student: Array  # () float32 the transition's reward under the student's profile
+    advised: Array  # () bool whether the teacher's advice was taken
+
+
+class Credit(NamedTuple):
+    """A credit rule.
+
+    Attributes:
+      amount: ``(inputs) -> (amount, booked)``: () float32 credited to the selected teacher and
+        () bool whether the step counts at all (a step not booked changes no score).
+      name: shown in errors and reports.
+    """
+
+    amount: Callable[[CreditInputs], tuple[Array, Array]]
+    name: str = "custom"
+
+    __repr__ = mechanism_repr
+
+
+def _on_advised(x: CreditInputs) -> tuple[Array, Array]:
+    return x.r_teacher, x.advised
+
+
+def _on_selected(x: CreditInputs) -> tuple[Array, Array]:
+    return x.r_teacher, jnp.bool_(True)
+
+
+ADVISED = Credit(_on_advised, "advised")  # the spec: C_T* += R_T* after a step T* advised
+SELECTED = Credit(_on_selected, "selected")  # the option: every step T* was selected
+
+
+def init_scores(n_teachers: int) -> Scores:
+    """All-zero scores at the start of a run."""
+    zeros = jnp.zeros((n_teachers,), jnp.float32)
+    return Scores(total=zeros, count=zeros, sq_total=zeros)
+
+
+def ledger_of(scores: Scores, advised: Array | None = None) -> Array:
+    """(n_teachers, LEDGER_WORDS) float32 ledger rows of ``scores`` (advised counts, or 0)."""
+    advised = jnp.zeros_like(scores.total) if advised is None else advised
+    return jnp.stack([*scores, advised], axis=-1)
+
+
+def scores_of(ledger: Array) -> Scores:
+    """The :class:`Scores` of a ledger."""
+    return Scores(total=ledger[..., 0], count=ledger[..., 1], sq_total=ledger[..., 2])
+
+
+def book(ledger: Array, teacher: Array, amount: Array, booked: Array, advised: Array) -> Array:
+    """Credits ``amount`` to ``teacher`` where ``booked``, and counts an advised step.
+
+    One scatter of one row at the teacher's index rather than a select over all teachers: the
+    amount is then computed once, not once per teacher (XLA on CPU recomputes a fused chain per
+    element of each consumer).
+    """
+    index = jnp.where(booked | advised, teacher, ledger.shape[0])  # out of range: dropped
+    zero = jnp.float32(0.0)
+    credited = [jnp.where(booked, x, zero) for x in (amount, jnp.float32(1.0), amount * amount)]
+    row = jnp.stack([*credited, advised.astype(jnp.float32)])
+    return ledger.at[index].add(row, mode="drop")
+
+
+def credit(scores: Scores, teacher: Array, reward: Array, apply: Array) -> Scores:
+    """Adds ``reward`` to ``teacher``'s scores where ``apply`` is True (:func:`book`)."""
+    return scores_of(book(ledger_of(scores), teacher, reward, apply, jnp.bool_(False)))
