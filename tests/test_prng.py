@@ -1,0 +1,60 @@
+"""mtjax.engine.prng draws, one element at a time, exactly what jax.random draws in bulk."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mtjax.engine import prng
+
+SHAPE = (13, 7)
+
+
+@pytest.fixture(params=[0, 7, 2**31 - 1])
+def key(request):
+    return jax.random.key(request.param)
+
+
+def _flat_index():
+    return jnp.arange(np.prod(SHAPE), dtype=jnp.uint32)
+
+
+def test_uniform_equals_jax_random_uniform_element_by_element(key):
+    want = np.asarray(jax.random.uniform(key, SHAPE)).reshape(-1)
+    got = np.asarray(prng.uniform(prng.words(key), _flat_index()))
+    np.testing.assert_array_equal(got, want)
+
+
+def test_normal_equals_jax_random_normal_element_by_element(key):
+    want = np.asarray(jax.random.normal(key, SHAPE)).reshape(-1)
+    got = np.asarray(prng.normal(prng.words(key), _flat_index()))
+    np.testing.assert_array_equal(got, want)
+
+
+def test_bits_equal_jax_random_bits(key):
+    want = np.asarray(jax.random.bits(key, SHAPE, jnp.uint32)).reshape(-1)
+    got = np.asarray(prng.bits(prng.words(key), _flat_index()))
+    np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("data", [0, 1, 12345, 2**32 - 1])
+def test_fold_in_equals_jax_random_fold_in(key, data):
+    want = jax.random.key_data(jax.random.fold_in(key, data))
+    got = prng.fold_in(prng.words(key), jnp.uint32(data))
+    np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
+
+
+@pytest.mark.parametrize("n", [3, 5])
+def test_split_one_equals_jax_random_split(key, n):
+    want = jax.random.key_data(jax.random.split(key, n))
+    for i in range(n):
+        np.testing.assert_array_equal(np.asarray(prng.split_one(prng.words(key), i)), want[i])
+
+
+def test_a_key_of_another_implementation_gives_a_deterministic_stream():
+    key = jax.random.key(3, impl="rbg")
+    a, b = prng.words(key), prng.words(jax.random.key(3, impl="rbg"))
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert a.shape == (2,) and a.dtype == jnp.uint32
