@@ -222,7 +222,7 @@ def figure_names(outdir: Path) -> set[str]:
 
 def cli(*args: str, cwd: Path, **env_vars: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONWARNINGS": "ignore", **env_vars}
-    cmd = [sys.executable, "-m", "mtjax.cli.sweep", *args]
+    cmd = [sys.executable, "-m", "mtjax.sweep", *args]
     return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env, timeout=300)
 
 

@@ -81,7 +81,7 @@ def test_an_unknown_experiment_lists_the_known_ones():
 
 def cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    cmd = [sys.executable, "-m", "mtjax.cli.sweep", *args]
+    cmd = [sys.executable, "-m", "mtjax.sweep", *args]
     return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout)
 
 
@@ -111,7 +111,7 @@ SMALL = [
 def _kill_part_way(outdir, min_chunks: int = 3) -> None:
     """Starts the study, SIGKILLs it once a few chunks are on disk."""
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    cmd = [sys.executable, "-m", "mtjax.cli.sweep", *SMALL, f"hydra.run.dir={outdir}"]
+    cmd = [sys.executable, "-m", "mtjax.sweep", *SMALL, f"hydra.run.dir={outdir}"]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     chunks = outdir / "checkpoint" / "drift"
     deadline = time.monotonic() + 240

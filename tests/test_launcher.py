@@ -24,7 +24,7 @@ TINY = [
 
 def cli(*args: str) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES")}
-    cmd = [sys.executable, "-m", "mtjax.cli.sweep", *args]
+    cmd = [sys.executable, "-m", "mtjax.sweep", *args]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
 
 

@@ -1,6 +1,6 @@
 # @package hydra.launcher
 # The same jobs as `slurm`, as local subprocesses (submitit's local executor): a dry run of a
-# cluster sweep on one machine, e.g. python -m mtjax.cli.sweep -m hydra/launcher=local +exp=drift ...
+# cluster sweep on one machine, e.g. python -m mtjax.sweep -m hydra/launcher=local +exp=drift ...
 defaults:
   - submitit_local
 

@@ -1,7 +1,7 @@
 # @package hydra.launcher
 # Slurm through hydra-submitit-launcher, with defaults sized for one mtjax job: one task that
 # owns a whole GPU (or node) and shards its runs over the local devices. Use it with
-#   python -m mtjax.cli.sweep -m hydra/launcher=slurm +exp=drift env.drift_interval=5,10,20
+#   python -m mtjax.sweep -m hydra/launcher=slurm +exp=drift env.drift_interval=5,10,20
 # and override per cluster, e.g. hydra.launcher.partition=gpu hydra.launcher.account=my_lab.
 defaults:
   - submitit_slurm
