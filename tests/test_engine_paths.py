@@ -95,6 +95,16 @@ for _rule, _ties in (("mean", True), ("ucb", False), ("risk", True)):  # cumulat
         {"rho": [0.7]},
         "bias",
     )
+CASES["mistake_under_a_budget"] = (
+    mtjax.bias_run(n_episodes=8, advice=AP(strategy="mistake", threshold=0.5)),
+    {"budget": [40.0, float("inf")], "rho": [0.8]},
+    "bias",
+)
+CASES["ask_important_under_a_budget"] = (
+    mtjax.drift_run(n_episodes=8, advice=AP(strategy="ask_important", threshold=0.5)),
+    {"budget": [60.0], "ask_threshold": [0.5, 2.0]},
+    "drift",
+)
 CASES["goal_score_rule_under_drift"] = (
     mtjax.drift_run(n_episodes=8, selection=SP("cumulative")),
     {"rho": [0.7]},

@@ -270,6 +270,8 @@ def test_to_dataframe_has_one_row_per_run_and_episode():
         "advised",
         *names,
         "wrong_advice",
+        "offered",
+        "budget_left",
     ]
     assert len(frame) == 4 * 3 * 20
     assert not frame.duplicated(["rho", "omega", "seed", "episode"]).any()

@@ -23,7 +23,7 @@ def scores(total, count=None, sq_total=None) -> mtjax.Scores:
     total = jnp.asarray(total, jnp.float32)
     count = jnp.ones_like(total) if count is None else jnp.asarray(count, jnp.float32)
     sq = jnp.zeros_like(total) if sq_total is None else jnp.asarray(sq_total, jnp.float32)
-    return mtjax.Scores(total=total, count=count, sq_total=sq)
+    return mtjax.Scores(total=total, count=count, sq_total=sq, advised=jnp.zeros_like(total))
 
 
 def pick(rule, s: mtjax.Scores, u=0.5, **kw) -> int:

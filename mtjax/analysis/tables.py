@@ -117,13 +117,15 @@ def run_table(
     Returns:
         Keys, ``seed``, ``n_episodes``, ``mean_return``, ``success_rate``, ``mean_length``,
         ``steps``, ``advised``, ``advised_share``, ``advised_T*`` (totals), ``share_T*`` (each
-        teacher's advised steps over the run's advised steps, NaN without advice) and
-        ``recovery_episodes``.
+        teacher's advised steps over the run's advised steps, NaN without advice), the counters
+        and their shares (``wrong_advice_share``), ``budget_spent_episode`` (the episode in
+        which the advice budget ran out, NaN if it never did) and ``recovery_episodes``.
     """
     run_keys = [*present_keys(episodes, keys), "seed"]
     run, order = _runs_in_episode_order(episodes, run_keys)
     counts = ["advised", *teacher_columns(episodes), *counter_columns(episodes)]
-    values = ["episode", "return", "success", "length", *counts]
+    budget = ["budget_left"] if "budget_left" in episodes.columns else []
+    values = ["episode", "return", "success", "length", *counts, *budget]
     # only the columns aggregated, in run-then-episode order, grouped by one integer run id
     ordered = pd.DataFrame({c: episodes[c].take(order).reset_index(drop=True) for c in values})
     grouped = ordered.groupby(run[order], sort=True)
@@ -140,6 +142,10 @@ def run_table(
     runs.index = pd.MultiIndex.from_frame(firsts[run_keys])
     runs["advised_share"] = runs["advised"] / runs["steps"].where(runs["steps"] > 0)
     runs = _add_counter_shares(_add_shares(runs))
+    if budget:
+        out = ordered["budget_left"] <= 0
+        spent = ordered["episode"][out].groupby(run[order][out.to_numpy()]).min()
+        runs["budget_spent_episode"] = spent.reindex(range(len(runs))).to_numpy(float)
     runs["recovery_episodes"] = _run_recoveries(
         ordered["success"].to_numpy(bool), firsts, sizes, starts, no_drift
     )

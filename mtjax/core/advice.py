@@ -5,7 +5,18 @@ one teacher row once per (teacher, state) before a run, and ``advise`` turns the
 teacher's summary in the student's state, the student's own row and choice, and the uniforms it
 declares into an :class:`Advised` action. The spec's rule (:data:`OMEGA`: right with probability
 ω, else the teacher's worst action) is one instance; the engine draws the consultation coin
-(availability ρ) itself, so every rule is consulted with probability ρ.
+(availability ρ) itself, so every rule is consulted with probability ρ, and it stops all advice
+once the run's budget ``B`` of advised steps is spent.
+
+The advising strategies of SPEC.md (:data:`STRATEGIES`) are instances too. Each decides whether
+the selected teacher *offers* advice at a step, from the teacher's importance
+``I(s) = max_a Q_T*[s, a] − min_a Q_T*[s, a]``, the student's own choice ``a_S`` and its row:
+
+  always: every step (the paper's mechanism; with a budget, early advising).
+  importance: ``I(s) ≥ t``.
+  mistake: ``I(s) ≥ t`` and ``a_S`` is not among the teacher's best actions.
+  ask_uncertain: the student asks where ``max Q_S[s] − min Q_S[s] < t_S``.
+  ask_important: the student asks as above; the teacher answers where ``I(s) ≥ t``.
 """
 
 from __future__ import annotations
@@ -14,6 +25,7 @@ from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 
 from mtjax.core.qlearning import row_max
 from mtjax.core.types import Array, mechanism_repr, pytree_dataclass, static_field
@@ -33,6 +45,7 @@ class Advised(NamedTuple):
     action: Array  # () int32 the advised action
     offered: Array  # () bool whether the teacher offers advice at all
     wrong: Array  # () bool the advice is the deliberately wrong action
+    asked: Array | None = None  # () bool advice was offered or asked for (default: offered)
 
 
 class Advice(NamedTuple):
@@ -123,7 +136,74 @@ def _omega(params: AdviceParams, x: AdviceInputs, u: Array, random_ties: bool) -
 # The spec's advice: argmax with probability ω, else argmin (ties by the run's rule). It reads a
 # teacher's row as its packed extremes, one int32, because a step then gathers one word instead
 # of a row of four floats and finds no reduction to run (docs/PERFORMANCE.md).
-OMEGA = Advice(prepare=extremes, advise=_omega, uniforms=2, name="omega")
+OMEGA = Advice(prepare=extremes, advise=_omega, uniforms=2, name="always")
+
+
+def importance(q_s: Array) -> Array:
+    """() float32 ``I(s) = max_a q_s[a] − min_a q_s[a]``, written out over the small axis."""
+    return row_max(q_s) + row_max(-q_s)
+
+
+def is_best(packed: Array, action: Array) -> Array:
+    """() bool whether ``action`` is one of the tied maxima of a row's :func:`extremes`."""
+    count = packed & 7
+    hits = [(k < count) & (((packed >> (3 + 2 * k)) & 3) == action) for k in range(4)]
+    return hits[0] | hits[1] | hits[2] | hits[3]
+
+
+def _summary(q_s: Array) -> tuple[Array, Array]:
+    return extremes(q_s), importance(q_s)
+
+
+def strategy(name: str, offers: Callable[[AdviceParams, Array, Array, AdviceInputs], tuple]):
+    """An :class:`Advice` that advises as :data:`OMEGA` where ``offers`` says so.
+
+    Args:
+      name: the strategy's name.
+      offers: ``(params, packed, importance, inputs) -> (offered, asked)``, () bools: whether
+        the teacher offers advice, and whether advice was offered or asked for.
+    """
+
+    def advise(params: AdviceParams, x: AdviceInputs, u: Array, random_ties: bool) -> Advised:
+        packed, i_s = x.teacher
+        action = advise_extremes(packed, u[0], u[1], params.omega, random_ties)
+        offered, asked = offers(params, packed, i_s, x)
+        return Advised(action, offered, u[0] >= params.omega, asked)
+
+    return Advice(prepare=_summary, advise=advise, uniforms=2, name=name)
+
+
+def _important(params, packed, i_s, x):
+    offered = i_s >= params.threshold
+    return offered, offered
+
+
+def _mistake(params, packed, i_s, x):
+    offered = (i_s >= params.threshold) & ~is_best(packed, x.own_action)
+    return offered, offered
+
+
+def _uncertain(params, x) -> Array:
+    return importance(x.student_row) < params.ask_threshold
+
+
+def _ask_uncertain(params, packed, i_s, x):
+    asked = _uncertain(params, x)
+    return asked, asked
+
+
+def _ask_important(params, packed, i_s, x):
+    asked = _uncertain(params, x)
+    return asked & (i_s >= params.threshold), asked
+
+
+STRATEGIES: dict[str, Advice] = {
+    "always": OMEGA,
+    "importance": strategy("importance", _important),
+    "mistake": strategy("mistake", _mistake),
+    "ask_uncertain": strategy("ask_uncertain", _ask_uncertain),
+    "ask_important": strategy("ask_important", _ask_important),
+}
 
 
 @pytree_dataclass
@@ -133,6 +213,11 @@ class AdviceParams:
     rho: Array  # () float32 probability that the selected teacher is consulted
     omega: Array  # () float32 probability that consulted advice is right
     sigma: Array  # () float32 std of the perceived goal's offset, in cells
+    # the strategies' numbers: not folded into run keys, so runs that differ only in them share
+    # their random numbers (paired comparisons of budgets and thresholds)
+    budget: Array = np.float32(np.inf)  # () float32 B, advised steps a run may take
+    threshold: Array = np.float32(0.0)  # () float32 t, teacher importance
+    ask_threshold: Array = np.float32(0.0)  # () float32 t_S, student uncertainty
     sigma_per_episode: bool = static_field(False)  # True: one offset per episode, not per step
     rule: Advice = static_field(OMEGA)  # what a consulted teacher advises
     extra: Any = ()  # a user rule's own numbers: a dict of () float32 leaves (sweep axes)
@@ -144,7 +229,11 @@ def advice_params(
     sigma: float = 0.0,
     *,
     sigma_per_episode: bool = False,
-    rule: Advice = OMEGA,
+    strategy: str = "always",
+    budget: float = float("inf"),
+    threshold: float = 1.0,
+    ask_threshold: float = 1.0,
+    rule: Advice | None = None,
     extra: Mapping[str, float] | None = None,
 ) -> AdviceParams:
     """Builds :class:`AdviceParams` of float32 scalars.
@@ -154,15 +243,25 @@ def advice_params(
       omega: accuracy of :data:`OMEGA` advice.
       sigma: std of the perceived goal's offset, in cells.
       sigma_per_episode: one offset per episode instead of one per step.
-      rule: an :class:`Advice` of one's own (default the spec's).
+      strategy: one of :data:`STRATEGIES` (default the paper's ``always``).
+      budget: advised steps a run may take (``inf``: no budget).
+      threshold: t, the teacher importance ``importance``, ``mistake`` and ``ask_important``
+        need.
+      ask_threshold: t_S, the student's Q-range under which ``ask_*`` students ask.
+      rule: an :class:`Advice` of one's own (overrides ``strategy``).
       extra: the numbers of a user's rule (each a sweepable axis of that name).
     """
+    if rule is None and strategy not in STRATEGIES:
+        raise ValueError(f"advice.strategy={strategy!r} is not one of {list(STRATEGIES)}")
     f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
     return AdviceParams(
         rho=f(rho),
         omega=f(omega),
         sigma=f(sigma),
+        budget=f(budget),
+        threshold=f(threshold),
+        ask_threshold=f(ask_threshold),
         sigma_per_episode=sigma_per_episode,
-        rule=rule,
+        rule=rule or STRATEGIES[strategy],
         extra={k: f(v) for k, v in extra.items()} if extra else (),
     )

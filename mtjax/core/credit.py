@@ -4,7 +4,8 @@ A credit rule is a :class:`Credit`: a pure function of one step's :class:`Credit
 says how much the selected teacher is credited and whether the step is booked at all. The
 scores live in a *ledger*, one row per teacher of ``(C_i, n_i, Σ r², advised)``, so that booking
 a step is one scatter of one row (:func:`book`); :func:`credit` is the same booking seen as
-:class:`Scores`.
+:class:`Scores`. The advised counts run over the whole run: their sum is the advice budget
+spent.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ class Scores(NamedTuple):
     total: Array  # (n_teachers,) float32 sum of credited rewards, C_i
     count: Array  # (n_teachers,) float32 number of credited steps, n_i
     sq_total: Array  # (n_teachers,) float32 sum of squared credited rewards
+    advised: Array  # (n_teachers,) float32 advised steps so far in the run
 
 
 class CreditInputs(NamedTuple):
@@ -63,18 +65,25 @@ SELECTED = Credit(_on_selected, "selected")  # the option: every step T* was sel
 def init_scores(n_teachers: int) -> Scores:
     """All-zero scores at the start of a run."""
     zeros = jnp.zeros((n_teachers,), jnp.float32)
-    return Scores(total=zeros, count=zeros, sq_total=zeros)
+    return Scores(total=zeros, count=zeros, sq_total=zeros, advised=zeros)
 
 
-def ledger_of(scores: Scores, advised: Array | None = None) -> Array:
-    """(n_teachers, LEDGER_WORDS) float32 ledger rows of ``scores`` (advised counts, or 0)."""
-    advised = jnp.zeros_like(scores.total) if advised is None else advised
-    return jnp.stack([*scores, advised], axis=-1)
+def ledger_of(scores: Scores) -> Array:
+    """(n_teachers, LEDGER_WORDS) float32 ledger rows of ``scores``."""
+    return jnp.stack(scores, axis=-1)
 
 
 def scores_of(ledger: Array) -> Scores:
     """The :class:`Scores` of a ledger."""
-    return Scores(total=ledger[..., 0], count=ledger[..., 1], sq_total=ledger[..., 2])
+    return Scores(*(ledger[..., i] for i in range(LEDGER_WORDS)))
+
+
+def spent(ledger: Array) -> Array:
+    """() float32 advised steps of the run so far, all teachers (the budget spent)."""
+    total = ledger[0, 3]
+    for i in range(1, ledger.shape[0]):  # written out: no reduction call per step on CPU
+        total = total + ledger[i, 3]
+    return total
 
 
 def book(ledger: Array, teacher: Array, amount: Array, booked: Array, advised: Array) -> Array:
@@ -91,6 +100,9 @@ def book(ledger: Array, teacher: Array, amount: Array, booked: Array, advised: A
     return ledger.at[index].add(row, mode="drop")
 
 
-def credit(scores: Scores, teacher: Array, reward: Array, apply: Array) -> Scores:
-    """Adds ``reward`` to ``teacher``'s scores where ``apply`` is True (:func:`book`)."""
-    return scores_of(book(ledger_of(scores), teacher, reward, apply, jnp.bool_(False)))
+def credit(
+    scores: Scores, teacher: Array, reward: Array, apply: Array, advised: Array | bool = False
+) -> Scores:
+    """Adds ``reward`` to ``teacher``'s scores where ``apply``, and counts an advised step
+    where ``advised`` (:func:`book`)."""
+    return scores_of(book(ledger_of(scores), teacher, reward, apply, jnp.asarray(advised)))

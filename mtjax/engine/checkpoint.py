@@ -26,7 +26,7 @@ from mtjax.engine.execute import Progress
 from mtjax.engine.io import atomic_path
 from mtjax.engine.rollout import EpisodeMetrics, RunState
 
-_STATE = jax.tree.structure(RunState(q=0, scores=Scores(0, 0, 0)))
+_STATE = jax.tree.structure(RunState(q=0, scores=Scores(0, 0, 0, 0)))
 _METRICS = jax.tree.structure(EpisodeMetrics(*[0] * len(EpisodeMetrics._fields)))
 
 

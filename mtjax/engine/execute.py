@@ -74,12 +74,13 @@ def play_lanes(state, tables, *, params, teachers, lookup, goal_noise: bool, per
         functools.partial(play_step, goal_noise=goal_noise), in_axes=(0, 0, 0, t_axis, t_axis)
     )
     init = jax.vmap(functools.partial(play_init, goal_noise=goal_noise), in_axes=(0, 0, 0, t_axis))
+    start = init(state, tables, params, teachers)
     carry = jax.lax.while_loop(
         lambda c: jnp.min(c.ep) < tables.shape[1],  # a lane still plays
         lambda c: step(c, tables, params, teachers, lookup),
-        init(state, tables, params, teachers),
+        start,
     )
-    return jax.vmap(play_result)(carry)
+    return jax.vmap(play_result)(carry, start)
 
 
 def play_stretches(state, tables, params, teachers, lookup, *, stretch: int, **kw):

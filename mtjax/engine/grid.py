@@ -1,9 +1,10 @@
 """Grids of runs: named numeric axes, stacked params, and each run's key.
 
 A run is identified by (experiment seed, its params, seed index). Its key folds the bit pattern
-of every leaf of its params into the experiment's root key, then the seed index, so it never
-depends on what else is batched with it: the same configuration gives the same stream in a
-one-run grid, in the full study, or in another experiment that shares it.
+of every leaf of its params (but the advising strategies' budget and thresholds, :data:`UNKEYED`)
+into the experiment's root key, then the seed index, so it never depends on what else is batched
+with it: the same configuration gives the same stream in a one-run grid, in the full study, or in
+another experiment that shares it.
 """
 
 from __future__ import annotations
@@ -37,7 +38,14 @@ AXES: dict[str, tuple[str, ...]] = {
     "temperature": ("selection", "temperature"),
     "ucb_c": ("selection", "ucb_c"),
     "risk_lambda": ("selection", "risk_lambda"),
+    "budget": ("advice", "budget"),
+    "threshold": ("advice", "threshold"),
+    "ask_threshold": ("advice", "ask_threshold"),
 }
+# Leaves a run's key does not fold in: the advising strategies' numbers. Runs that differ only in
+# them draw the same random numbers, so budgets and thresholds are compared pair by pair, and a
+# run with no budget is the run of the paper's mechanism, bit for bit.
+UNKEYED = frozenset({("advice", "budget"), ("advice", "threshold"), ("advice", "ask_threshold")})
 
 
 PLUGIN_GROUPS = ("selection", "advice")  # whose ``extra`` numbers are axes of their own name
@@ -122,10 +130,18 @@ def _leaf_bits(leaf: Array) -> Array:
     return flat.astype(jnp.uint32)
 
 
+def keyed_leaves(params: RunParams) -> list[Array]:
+    """The leaves of ``params`` a run key folds in: all but those of :data:`UNKEYED`."""
+    leaves = jax.tree_util.tree_leaves_with_path(params)
+    names = lambda path: tuple(getattr(k, "name", getattr(k, "key", None)) for k in path)  # noqa: E731
+    return [leaf for path, leaf in leaves if names(path) not in UNKEYED]
+
+
 def run_key(root: PRNGKey, params: RunParams, seed_index: Array) -> PRNGKey:
-    """The key of one run: every leaf value of ``params`` and the seed index folded into root."""
+    """The key of one run: the :func:`keyed_leaves` of ``params`` and the seed index folded into
+    root."""
     key = root
-    for leaf in jax.tree.leaves(params):
+    for leaf in keyed_leaves(params):
         for bits in _leaf_bits(leaf):
             key = jax.random.fold_in(key, bits)
     return jax.random.fold_in(key, seed_index)
@@ -143,7 +159,7 @@ def run_keys(root: PRNGKey, params: RunParams, seed_index: np.ndarray) -> PRNGKe
     n_runs = len(seed_index)
     key = np.broadcast_to(np.asarray(jax.random.key_data(root)), (n_runs, 2))
     with np.errstate(over="ignore"):
-        for leaf in jax.tree.leaves(params):
+        for leaf in keyed_leaves(params):
             for bits in _host_bits(np.asarray(leaf), n_runs).T:
                 key = _host_fold_in(key, bits)
         key = _host_fold_in(key, np.asarray(seed_index).astype(np.uint32))

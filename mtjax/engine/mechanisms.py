@@ -67,7 +67,7 @@ def check_mechanisms(params: RunParams, n_teachers: int) -> None:
     n = n_teachers
     key = f"selection.rule={sel.rule.name}"
     _count(key, sel.rule.uniforms)
-    scores = Scores(*(_abstract((n,), _F32) for _ in range(3)))
+    scores = Scores(*(_abstract((n,), _F32) for _ in Scores._fields))
     inputs = SelectionInputs(scores, _abstract((2,), _F32), _abstract((n, 2), _I32))
     u = _abstract((sel.rule.uniforms,), _F32)
     chosen = _traced(key, "select", sel.rule.select, sel, inputs, u)

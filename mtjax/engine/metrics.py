@@ -20,7 +20,8 @@ class StepFacts(NamedTuple):
     """What a counter may read about one step of a student with teachers."""
 
     advised: Array  # () bool the selected teacher's advice was taken
-    offered: Array  # () bool the teacher offered advice (before availability ρ)
+    offered: Array  # () bool advice was offered or asked for (before availability ρ), while
+    # the run's budget lasted
     wrong: Array  # () bool the advice rule chose its deliberately wrong action
 
 
@@ -46,6 +47,11 @@ COUNTERS: tuple[Counter, ...] = (
         lambda s: s.advised & s.wrong,
         share_of="advised",
         doc="advised steps on which the advice was the deliberately wrong action",
+    ),
+    Counter(
+        "offered",
+        lambda s: s.offered,
+        doc="steps on which advice was offered or asked for, while the budget lasted",
     ),
 )
 COUNTER_NAMES = tuple(c.name for c in COUNTERS)

@@ -102,7 +102,9 @@ def reference_episode(
             inputs = AdviceInputs(adv.rule.prepare(row), q_s, action)
             u_adv = _rule_uniforms(u, extra, params, plan.advice)
             advice = adv.rule.advise(adv, inputs, u_adv, agent.random_ties)
-            consulted = advice.offered & (u[CONSULT] < adv.rho)
+            funded = jnp.sum(c.scores.advised) < adv.budget
+            consulted = advice.offered & (u[CONSULT] < adv.rho) & funded
+            asked = (advice.offered if advice.asked is None else advice.asked) & funded
             action = jnp.where(consulted, advice.action, action)
         nxt, reward, term, trunc = gw.step(gw.EnvState(c.pos, c.t), action, env)
         no_boot = term | (trunc & ~agent.bootstrap_timeout)
@@ -111,10 +113,10 @@ def reference_episode(
             profile = jax.tree.map(lambda leaf: leaf[idx], teachers.reward)
             r_teacher = gw.transition_reward(term, trunc, profile)
             amount, booked = sel.credit.amount(CreditInputs(r_teacher, reward, consulted))
-            scores = credit(scores, idx, amount, active & booked)
+            scores = credit(scores, idx, amount, active & booked, active & consulted)
             hit = (jnp.arange(advised.shape[0]) == idx) & consulted & active
             advised = advised + hit.astype(jnp.int32)
-            facts = StepFacts(advised=consulted, offered=advice.offered, wrong=advice.wrong)
+            facts = StepFacts(advised=consulted, offered=asked, wrong=advice.wrong)
             steps = jnp.stack([counter.count(facts) & active for counter in COUNTERS])
             counts = counts + steps.astype(jnp.int32)
         carry = Walk(

@@ -9,17 +9,24 @@ import pandas as pd
 
 from mtjax.engine.metrics import COUNTER_NAMES
 
-METRICS = ("return", "success", "length", "advised", "scores", *COUNTER_NAMES)
+METRICS = ("return", "success", "length", "advised", "scores", *COUNTER_NAMES, "budget_left")
 
 
-def named_metrics(metrics) -> dict[str, np.ndarray]:
-    """An ``EpisodeMetrics`` as arrays named by :data:`METRICS` (``ret`` is ``return``; each
-    counter of :data:`mtjax.engine.metrics.COUNTERS` by its name)."""
+def named_metrics(metrics, budget: np.ndarray) -> dict[str, np.ndarray]:
+    """An ``EpisodeMetrics`` of whole runs as arrays named by :data:`METRICS`.
+
+    ``ret`` is ``return``; each counter of :data:`mtjax.engine.metrics.COUNTERS` has its name;
+    ``budget_left`` (float32) is the advice budget left when each episode ended: the run's
+    ``budget`` (R,) less its advised steps so far (``inf`` without a budget).
+    """
     fields = ("ret", "success", "length", "advised", "scores")
     pairs = zip(METRICS[: len(fields)], fields, strict=True)
     named = {name: np.asarray(getattr(metrics, f)) for name, f in pairs}
     counts = np.asarray(metrics.counts)
     named.update({name: counts[..., i] for i, name in enumerate(COUNTER_NAMES)})
+    spent = np.cumsum(named["advised"].sum(axis=-1), axis=-1, dtype=np.float64)
+    budget = np.asarray(budget, np.float64).reshape(-1, *([1] * (spent.ndim - 1)))
+    named["budget_left"] = (budget - spent).astype(np.float32)
     return named
 
 
@@ -33,8 +40,8 @@ class GridResult:
         (n_configs, n_seeds, n_episodes); ``advised`` (int32, advised steps per teacher) and
         ``scores`` (float32, each teacher's selection score at the episode's end) of shape
         (n_configs, n_seeds, n_episodes, n_teachers); each counter of
-        :data:`mtjax.engine.metrics.COUNTERS` (int32, e.g. ``wrong_advice``) of shape
-        (n_configs, n_seeds, n_episodes).
+        :data:`mtjax.engine.metrics.COUNTERS` (int32: ``wrong_advice``, ``offered``) and
+        ``budget_left`` (float32) of shape (n_configs, n_seeds, n_episodes).
       finite: (n_configs, n_seeds) bool, False where a run's Q-table or scores went non-finite.
       teacher_names: display names of the teachers.
     """
@@ -61,7 +68,8 @@ class GridResult:
 
         Columns: ``constants`` (e.g. ``experiment="drift"``, or values of axes that were not
         swept), the swept axes, ``seed``, ``episode``, ``return``, ``success``, ``length``,
-        ``advised``, ``advised_T0`` … ``advised_T{n-1}`` and the counters (``wrong_advice``).
+        ``advised``, ``advised_T0`` … ``advised_T{n-1}``, the counters (``wrong_advice``,
+        ``offered``) and ``budget_left``.
         """
         n_configs, n_seeds = self.metrics["return"].shape[:2]
         flat = {k: v.reshape(n_configs * n_seeds, *v.shape[2:]) for k, v in self.metrics.items()}
@@ -102,6 +110,6 @@ def episode_frame(
     frame["advised"] = advised.sum(axis=1)
     for i in range(advised.shape[1]):
         frame[f"advised_T{i}"] = advised[:, i]
-    for name in COUNTER_NAMES:
+    for name in (*COUNTER_NAMES, "budget_left"):
         frame[name] = metrics[name].reshape(-1)
     return pd.DataFrame(frame)

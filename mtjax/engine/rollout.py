@@ -22,7 +22,7 @@ import numpy as np
 
 from mtjax.core import env as gw
 from mtjax.core.advice import Advice, AdviceInputs, AdviceParams, perceived_goal
-from mtjax.core.credit import CreditInputs, Scores, book, init_scores, ledger_of, scores_of
+from mtjax.core.credit import CreditInputs, Scores, book, init_scores, ledger_of, scores_of, spent
 from mtjax.core.qlearning import AgentParams, epsilon, epsilon_greedy, pick, q_update_value
 from mtjax.core.selection import SelectionParams, select
 from mtjax.core.teachers import Teachers
@@ -291,14 +291,17 @@ def playing(c: Play) -> Array:
     return c.ep < c.out.shape[0]
 
 
-def play_result(c: Play) -> tuple[RunState, EpisodeMetrics]:
-    """The state and the (n, ...) metrics once every episode of the stretch has ended."""
+def play_result(c: Play, start: Play) -> tuple[RunState, EpisodeMetrics]:
+    """The state and the (n, ...) metrics once every episode of the stretch begun at ``start``
+    has ended."""
     as_float = lambda x: jax.lax.bitcast_convert_type(x, jnp.float32)  # noqa: E731
     metrics = EpisodeMetrics(
         ret=as_float(c.out[:, 0]),
         success=c.out[:, 1].astype(jnp.bool_),
         length=c.out[:, 2].astype(jnp.int32),
-        advised=jnp.diff(c.books[:, :, 3], axis=0, prepend=0.0).astype(jnp.int32),
+        advised=jnp.diff(c.books[:, :, 3], axis=0, prepend=start.ledger[None, :, 3]).astype(
+            jnp.int32
+        ),
         scores=c.books[:, :, 0],
         counts=c.out[:, 3:].astype(jnp.int32),
     )
@@ -312,7 +315,7 @@ class Decision(NamedTuple):
     action: Array  # () int32
     teacher: Array  # () int32 the selected teacher (-1 without teachers)
     consulted: Array  # () bool whether the selected teacher advised
-    offered: Array  # () bool whether the advice rule offered advice
+    offered: Array  # () bool advice was offered or asked for while the budget lasted
     wrong: Array  # () bool whether the advice was the rule's deliberately wrong action
 
 
@@ -356,9 +359,11 @@ def decide(c: Play, teacher: Array, params: RunParams, teachers, lookup) -> Deci
     rule = params.advice.rule
     inputs = AdviceInputs(summary, q_s, own)
     advice = rule.advise(params.advice, inputs, _taken(c, plan.advice), agent.random_ties)
-    consulted = advice.offered & (c.u[plan.consult] < params.advice.rho)
+    funded = spent(c.ledger) < params.advice.budget
+    consulted = advice.offered & (c.u[plan.consult] < params.advice.rho) & funded
+    asked = (advice.offered if advice.asked is None else advice.asked) & funded
     action = jnp.where(consulted, advice.action, own)
-    return Decision(q_s, action, teacher, consulted, advice.offered, advice.wrong)
+    return Decision(q_s, action, teacher, consulted, asked, advice.wrong)
 
 
 def transition(c: Play, d: Decision, params: RunParams, teachers, one: Array) -> Transition:
@@ -511,7 +516,7 @@ def play(
     lookup = teacher_lookup(teachers, params.advice.rule)
     step = lambda c: play_step(c, table, params, teachers, lookup, goal_noise)  # noqa: E731
     start = play_init(state, table, params, teachers, goal_noise)
-    return play_result(jax.lax.while_loop(playing, step, start))
+    return play_result(jax.lax.while_loop(playing, step, start), start)
 
 
 def episode(

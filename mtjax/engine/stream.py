@@ -94,7 +94,7 @@ def stream_grid(
     def save(b: Block) -> None:
         run = np.arange(b.runs.start, b.runs.stop)
         config, n_episodes = run // seeds, b.metrics.ret.shape[1]
-        metrics = named_metrics(b.metrics)
+        metrics = named_metrics(b.metrics, np.asarray(grid.params.advice.budget)[run])
         frame = episode_frame(grid.configs, config, run % seeds, metrics, **constants)
         frame.insert(len(constants), "config", np.repeat(config, n_episodes))
         finite[b.index], steps[b.index] = b.finite, int(metrics["length"].sum())

@@ -82,7 +82,8 @@ def run_grid(
         store = Checkpoint(checkpoint, grid.fingerprint, fresh=fresh)
     blocks: list[Block] = []
     execute(grid, blocks.append, devices=devices, progress=progress, store=store, on_chunk=on_chunk)
-    return _result(grid.configs, seeds, blocks, _names(teachers))
+    budget = np.asarray(grid.params.advice.budget)
+    return _result(grid.configs, seeds, blocks, _names(teachers), budget)
 
 
 class Prepared(NamedTuple):
@@ -180,10 +181,11 @@ def _quiet(progress: bool | None) -> bool | None:
     return None if progress is None else not progress
 
 
-def _result(configs, seeds, blocks: list[Block], names) -> GridResult:
+def _result(configs, seeds, blocks: list[Block], names, budget: np.ndarray) -> GridResult:
     metrics = jax.tree.map(lambda *xs: np.concatenate(xs), *(b.metrics for b in blocks))
     shape = (len(configs), seeds)
-    arrays = {k: v.reshape(*shape, *v.shape[1:]) for k, v in named_metrics(metrics).items()}
+    named = named_metrics(metrics, budget)
+    arrays = {k: v.reshape(*shape, *v.shape[1:]) for k, v in named.items()}
     finite = np.concatenate([b.finite for b in blocks]).reshape(shape)
     return GridResult(configs, arrays, finite, names)
 

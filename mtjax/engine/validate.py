@@ -26,9 +26,11 @@ class Range:
     hi: float = math.inf
     lo_open: bool = False
     integer: bool = False
+    infinite: bool = False  # +inf is allowed (e.g. no budget)
 
     def describe(self) -> str:
         kind = "a whole number" if self.integer else "a finite number"
+        kind = "a number (inf allowed)" if self.infinite else kind
         if self.lo == -math.inf and self.hi == math.inf:
             return kind
         if self.hi == math.inf:
@@ -42,7 +44,8 @@ class Range:
         v = float(value)
         bad_int = self.integer and not float(v).is_integer()
         below = v <= self.lo if self.lo_open else v < self.lo
-        if not math.isfinite(v) or bad_int or below or v > self.hi:
+        finite = math.isfinite(v) or (self.infinite and v == math.inf)
+        if not finite or bad_int or below or v > self.hi:
             raise ConfigError(key, value, self.describe())
 
 
@@ -67,6 +70,9 @@ AXIS_RULES: dict[str, tuple[str, Range]] = {
     "temperature": ("selection.temperature", Range(0.0, lo_open=True)),
     "ucb_c": ("selection.ucb_c", Range(0.0)),
     "risk_lambda": ("selection.risk_lambda", Range(0.0)),
+    "budget": ("advice.budget", Range(0.0, infinite=True)),
+    "threshold": ("advice.threshold", FINITE),
+    "ask_threshold": ("advice.ask_threshold", FINITE),
 }
 assert set(AXIS_RULES) == set(AXES), "every sweep axis needs a validation rule"
 
