@@ -3,10 +3,15 @@
 Every writer here goes through a temporary file in the target's directory (so the final
 ``os.replace`` is a rename on one file system) whose name keeps the target's suffix, so writers
 that pick a format from the suffix (matplotlib, pandas) still see ``.png`` or ``.parquet``.
+The temporary file is synced to disk before the rename and its directory after it, so a crash
+of the machine (not only of the process) leaves the old file or the new one, never an empty
+one. A write that fails (no space left, quota, I/O error) raises
+:class:`mtjax.core.errors.StorageError` naming the target and leaves the target as it was.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import tempfile
@@ -16,10 +21,12 @@ from pathlib import Path
 
 import pandas as pd
 
+from mtjax.core.errors import StorageError
+
 
 @contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yields a temporary path to write; renames it to ``path`` when the block succeeds.
+    """Yields a temporary path to write; syncs and renames it to ``path`` when the block succeeds.
 
     Args:
       path: the final file; its directory is created if missing.
@@ -27,17 +34,53 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     Yields:
       A path in the same directory, with the same suffix. On an exception it is removed and
       ``path`` is left as it was.
+
+    Raises:
+      StorageError: an ``OSError`` while writing, syncing or renaming (it names ``path``).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
     try:
-        yield Path(tmp)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+        os.close(fd)
+    except OSError as err:
+        raise StorageError(path, err) from err
+    tmp = Path(name)
+    try:
+        yield tmp
+        fsync_file(tmp)
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        fsync_dir(path.parent)
+    except BaseException as err:
+        tmp.unlink(missing_ok=True)
+        if isinstance(err, OSError) and not isinstance(err, StorageError):
+            raise StorageError(path, err) from err
         raise
+
+
+def fsync_file(path: str | Path) -> None:
+    """Flushes a file's data to disk (where a full quota on a network file system shows)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+# File systems that cannot sync a directory say so with one of these; there is nothing to do.
+_NO_DIR_SYNC = (errno.EINVAL, errno.ENOTSUP, errno.EBADF, errno.EISDIR)
+
+
+def fsync_dir(path: str | Path) -> None:
+    """Flushes a directory's entries (a rename into it) to disk."""
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    try:
+        os.fsync(fd)
+    except OSError as err:
+        if err.errno not in _NO_DIR_SYNC:
+            raise
+    finally:
+        os.close(fd)
 
 
 def write_with(path: str | Path, write: Callable[[Path], object]) -> Path:
@@ -45,6 +88,11 @@ def write_with(path: str | Path, write: Callable[[Path], object]) -> Path:
     with atomic_path(path) as tmp:
         write(tmp)
     return Path(path)
+
+
+def write_bytes(path: str | Path, data: bytes) -> Path:
+    """Writes ``data`` atomically."""
+    return write_with(path, lambda tmp: tmp.write_bytes(data))
 
 
 def write_text(path: str | Path, text: str) -> Path:
