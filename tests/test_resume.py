@@ -55,7 +55,7 @@ def _kill_after(checkpoint, n_chunks: int) -> list[str]:
 def test_sigkilled_grid_resumes_bit_identical(tmp_path):
     seen = _kill_after(tmp_path / "ckpt", n_chunks=3)
     assert seen[-1].startswith("chunk 0")  # killed inside the first block, before the end
-    assert (tmp_path / "ckpt" / "b00000_state.npz").exists()
+    assert list((tmp_path / "ckpt").glob("b00000_e*-*.sha256"))  # committed chunks
 
     resumed_chunks = []
     resumed = mtjax.run_grid(

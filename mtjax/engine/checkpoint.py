@@ -2,18 +2,27 @@
 
 Layout of a checkpoint directory::
 
-    fingerprint.txt            what grid this is (a resume of another grid is refused)
-    b00000_e0000000-0000100.npz  metrics of block 0, episodes [0, 100) (one file per chunk)
-    b00000_state.npz           block 0's carry (Q-tables, scores) and its episode count
+    fingerprint.txt                  what grid this is (a resume of another grid is refused)
+    .mtjax.lock                      held while a process uses the directory (mtjax.engine.lock)
+    b00000_e0000000-0000100.npz      metrics of block 0, episodes [0, 100) (one file per chunk)
+    b00000_s0000100.npz              block 0's carry (Q-tables, scores) after episode 100
+    b00000_e0000000-0000100.sha256   the chunk's commit record: the SHA-256 of both files
 
-Every file is written to a temporary name and renamed, so an interruption leaves either the
-previous or the new file, never half of one; the state file is renamed last, so it never points
-at metrics that are not on disk.
+Every file is written to a temporary name, synced and renamed (:mod:`mtjax.engine.io`), so an
+interruption leaves either the previous or the new file, never half of one. The commit record is
+written last: a chunk counts only once its record is on disk, and its files are read back only
+if their checksums match it. A damaged file (truncated, bytes flipped) is named in a warning and
+the block resumes from the last sound state before it, recomputing what follows (the same
+episodes, bit for bit, since a run depends on its key alone); with no sound state left, the
+block starts afresh. The carry of the two latest chunks is kept, the older ones removed.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io as bytes_io
+import logging
+import re
 import shutil
 from pathlib import Path
 
@@ -22,9 +31,12 @@ import numpy as np
 
 from mtjax.core.errors import ConfigError
 from mtjax.core.selection import Scores
+from mtjax.engine import io
 from mtjax.engine.execute import Progress
-from mtjax.engine.io import atomic_path
+from mtjax.engine.lock import LOCK_NAME, DirectoryLock
 from mtjax.engine.rollout import EpisodeMetrics, RunState
+
+log = logging.getLogger(__name__)
 
 _STATE = jax.tree.structure(RunState(q=0, scores=Scores(0, 0, 0)))
 _METRICS = jax.tree.structure(EpisodeMetrics(0, 0, 0, 0, 0))
@@ -43,10 +55,15 @@ def fingerprint(*parts) -> str:
     return h.hexdigest()[:16]
 
 
-def atomic_save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Writes ``arrays`` to ``path`` completely or not at all."""
-    with atomic_path(path) as tmp:
-        np.savez(tmp, **arrays)
+def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """``arrays`` as the bytes of an ``.npz`` file."""
+    buf = bytes_io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
 
 
 def _arrays(tree) -> dict[str, np.ndarray]:
@@ -57,64 +74,160 @@ def _tree(treedef, npz) -> object:
     return jax.tree.unflatten(treedef, [npz[f"a{i}"] for i in range(treedef.num_leaves)])
 
 
+_EPISODE = re.compile(r"^b(\d{5})_(?:e\d{7}-|s)(\d{7})$")  # block and last episode of a file
+
+
 class Checkpoint:
     """Saves and restores the progress of every block of one grid in ``directory``.
+
+    Holds the directory's lock from construction to :meth:`close` (also a context manager).
 
     Args:
       directory: where the files live (created if missing).
       key: the grid's :func:`fingerprint`; an existing checkpoint of another key is refused.
       fresh: discard whatever the directory holds and start afresh.
+
+    Raises:
+      DirectoryInUse: another live process uses the directory.
     """
 
     def __init__(self, directory: str | Path, key: str, fresh: bool = False):
         self.dir = Path(directory)
-        if fresh and self.dir.exists():
-            shutil.rmtree(self.dir)
-        self.dir.mkdir(parents=True, exist_ok=True)
-        stamp = self.dir / "fingerprint.txt"
-        if stamp.exists() and stamp.read_text().strip() != key:
-            raise ConfigError(
-                "checkpoint",
-                str(self.dir),
-                "a checkpoint of this same grid; it holds another configuration "
-                "(start afresh to discard it, or use another run directory)",
-            )
-        stamp.write_text(key)
+        self.lock = DirectoryLock(self.dir).acquire()
+        try:
+            if fresh:
+                _clear(self.dir)
+            stamp = self.dir / "fingerprint.txt"
+            if stamp.exists() and stamp.read_text().strip() != key:
+                raise ConfigError(
+                    "checkpoint",
+                    str(self.dir),
+                    "a checkpoint of this same grid; it holds another configuration "
+                    "(start afresh to discard it, or use another run directory)",
+                )
+            if not stamp.exists():
+                io.write_text(stamp, key)
+        except BaseException:
+            self.close()
+            raise
 
-    def _state_path(self, block: int) -> Path:
-        return self.dir / f"b{block:05d}_state.npz"
+    def __enter__(self) -> Checkpoint:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Releases the directory's lock."""
+        self.lock.release()
+
+    def _chunk(self, block: int, start: int, end: int) -> Path:
+        return self.dir / f"b{block:05d}_e{start:07d}-{end:07d}.npz"
+
+    def _state(self, block: int, end: int) -> Path:
+        return self.dir / f"b{block:05d}_s{end:07d}.npz"
 
     def save(self, progress: Progress) -> None:
-        """Stores one chunk's metrics, then the block's carry."""
+        """Stores one chunk's metrics and the block's carry, then their commit record."""
         b, end = progress.block, progress.next_episode
         start = end - progress.metrics.ret.shape[1]
-        chunk = self.dir / f"b{b:05d}_e{start:07d}-{end:07d}.npz"
-        atomic_save_npz(chunk, _arrays(progress.metrics))
-        state = _arrays(progress.state) | {"next_episode": np.int64(end)}
-        atomic_save_npz(self._state_path(b), state)
+        files = {
+            self._chunk(b, start, end): _arrays(progress.metrics),
+            self._state(b, end): _arrays(progress.state) | {"next_episode": np.int64(end)},
+        }
+        lines = []
+        for path, arrays in files.items():
+            data = npz_bytes(arrays)
+            io.write_bytes(path, data)
+            lines.append(f"{sha256(data)}  {path.name}\n")
+        io.write_text(self._chunk(b, start, end).with_suffix(".sha256"), "".join(lines))
+        for old in sorted(self.dir.glob(f"b{b:05d}_s*.npz"))[:-2]:
+            old.unlink(missing_ok=True)
 
     def load(self, block: int) -> Progress | None:
-        """The saved progress of ``block`` with every episode's metrics so far, or None."""
-        path = self._state_path(block)
-        if not path.exists():
-            return None
-        with np.load(path) as npz:
-            state, end = _tree(_STATE, npz), int(npz["next_episode"])
+        """The saved progress of ``block`` with every episode's metrics so far, or None.
+
+        Reads only files whose checksum matches their commit record; see the module docstring
+        for what happens to a damaged one. Files past the point it resumes from are removed.
+        """
         parts, at = [], 0
-        for chunk in sorted(self.dir.glob(f"b{block:05d}_e*-*.npz")):
-            start, stop = (int(x) for x in chunk.stem.split("_e")[1].split("-"))
-            if stop > end:  # written just before an interruption, never committed by the state
-                chunk.unlink()
-                continue
+        records = sorted(self.dir.glob(f"b{block:05d}_e*-*.sha256"))
+        for record in records:
+            start, stop = (int(x) for x in record.stem.split("_e")[1].split("-"))
             if start != at:
-                raise RuntimeError(f"checkpoint {self.dir} misses episodes [{at}, {start})")
-            with np.load(chunk) as npz:
-                parts.append(_tree(_METRICS, npz))
+                break
+            digests = _read_record(record)
+            metrics = self._read(self._chunk(block, start, stop), digests)
+            if metrics is None:
+                break
+            parts.append((stop, _tree(_METRICS, metrics), digests))
             at = stop
-        metrics = jax.tree.map(lambda *xs: np.concatenate(xs, axis=1), *parts)
-        return Progress(block, end, state, metrics)
+        resumed = None
+        while parts and resumed is None:
+            stop, _, digests = parts[-1]
+            saved = self._read(self._state(block, stop), digests, missing_ok=True)
+            if saved is not None:
+                resumed = Progress(block, stop, _tree(_STATE, saved), None)
+            else:
+                parts.pop()
+        end = 0 if resumed is None else resumed.next_episode
+        where = (self.dir, block)
+        self._drop_after(block, end)
+        if resumed is None:
+            if records:
+                log.warning("checkpoint %s: no sound state of block %d, it starts afresh", *where)
+            return None
+        if len(parts) < len(records):
+            log.warning("checkpoint %s: block %d resumes from episode %d", *where, end)
+        metrics = jax.tree.map(lambda *xs: np.concatenate(xs, axis=1), *(p[1] for p in parts))
+        return resumed._replace(metrics=metrics)
+
+    def _read(self, path: Path, digests: dict[str, str], missing_ok: bool = False):
+        """The arrays of ``path`` if its checksum matches ``digests``, else None (and a warning)."""
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            if not missing_ok:
+                log.warning("checkpoint file %s is missing; recomputing from there", path)
+            return None
+        if sha256(data) != digests.get(path.name):
+            log.warning("checkpoint file %s is damaged (checksum mismatch); recomputing it", path)
+            return None
+        npz = np.load(bytes_io.BytesIO(data))
+        return {k: npz[k] for k in npz.files}
+
+    def _drop_after(self, block: int, end: int) -> None:
+        """Removes ``block``'s files that reach past episode ``end`` (never committed, or
+        damaged and to be recomputed)."""
+        for path in self.dir.glob(f"b{block:05d}_*"):
+            match = _EPISODE.match(path.name.split(".")[0])
+            if match is None or int(match.group(2)) > end:
+                path.unlink(missing_ok=True)
+        for tmp in self.dir.glob(f".b{block:05d}_*"):  # a write a kill cut short
+            tmp.unlink(missing_ok=True)
 
     def discard(self, block: int) -> None:
         """Removes ``block``'s files (once its results are stored elsewhere); the stamp stays."""
-        for path in self.dir.glob(f"b{block:05d}_*.npz"):
+        for path in self.dir.glob(f"b{block:05d}_*"):
+            path.unlink()
+
+
+def _read_record(path: Path) -> dict[str, str]:
+    """``{file name: sha256}`` of a commit record (``sha256sum`` format); {} if unreadable."""
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError):
+        return {}
+    pairs = (line.split("  ", 1) for line in lines)
+    return {name: digest for digest, name in (p for p in pairs if len(p) == 2)}
+
+
+def _clear(directory: Path) -> None:
+    """Removes everything in ``directory`` but its lock file."""
+    for path in directory.iterdir():
+        if path.name == LOCK_NAME:
+            continue
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
             path.unlink()
