@@ -9,10 +9,11 @@ as one Parquet file, so memory is bounded by a block whatever the number of runs
       configs.csv                 one row per configuration (its index is the ``config`` column)
       episodes/block_00000.parquet  one row per run and episode of block 0 (atomic write)
       checkpoint/                 the unfinished block's chunks (see mtjax.engine.checkpoint)
+      .mtjax.lock                 held while a process writes here (mtjax.engine.lock)
 
 ``pd.read_parquet(out / "episodes")`` reads every block as one frame. Running the same call
 again resumes: finished blocks are skipped, the unfinished one continues from its last chunk,
-and a directory that holds another grid is refused.
+and a directory that holds another grid, or that another live process writes, is refused.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from mtjax.core.teachers import TeacherProfiles, Teachers
 from mtjax.engine import io
 from mtjax.engine.checkpoint import Checkpoint
 from mtjax.engine.execute import Block
+from mtjax.engine.lock import DirectoryLock
 from mtjax.engine.results import episode_frame, named_metrics
 from mtjax.engine.rollout import RunParams
 from mtjax.engine.study import execute, prepare
@@ -80,11 +82,25 @@ def stream_grid(
       :class:`Streamed`. Each block file has the columns of ``GridResult.to_dataframe`` plus
       ``config`` (the row of ``configs``) and ``finite`` (the run's values stayed finite).
     """
-    grid = prepare(
-        base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, chunk, block
-    )
     out = Path(out)
-    store = Checkpoint(out / "checkpoint", grid.fingerprint, fresh=fresh)
+    grid = prepare(
+        base,
+        axes,
+        seeds,
+        seed,
+        teachers,
+        teacher_episodes,
+        per_run_teachers,
+        chunk,
+        block,
+        streaming=True,
+        disk_at=out,
+    )
+    with DirectoryLock(out), Checkpoint(out / "checkpoint", grid.fingerprint, fresh) as store:
+        return _stream(grid, out, store, seeds, fresh, devices, progress, constants)
+
+
+def _stream(grid, out: Path, store: Checkpoint, seeds, fresh, devices, progress, constants):
     if fresh:
         for old in out.glob("episodes/block_*.parquet"):
             old.unlink()

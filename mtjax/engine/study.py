@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from contextlib import nullcontext
 from pathlib import Path
 from typing import NamedTuple
 
@@ -13,6 +14,7 @@ from tqdm.auto import tqdm
 
 from mtjax.core.teachers import TeacherProfiles, Teachers
 from mtjax.core.types import PRNGKey
+from mtjax.engine import interrupt
 from mtjax.engine.checkpoint import Checkpoint, fingerprint
 from mtjax.engine.execute import (
     Block,
@@ -22,6 +24,7 @@ from mtjax.engine.execute import (
     run_blocks,
     run_mesh,
 )
+from mtjax.engine.footprint import GridSize, check_fits, grid_needs
 from mtjax.engine.grid import product, run_keys, stack
 from mtjax.engine.results import GridResult, named_metrics
 from mtjax.engine.rollout import RunParams
@@ -48,7 +51,11 @@ def run_grid(
 ) -> GridResult:
     """Runs every configuration of a grid × ``seeds`` seeds.
 
-    Every input is checked before anything is compiled (:class:`mtjax.engine.validate.ConfigError`).
+    Every input is checked before anything is compiled (:class:`mtjax.engine.validate.ConfigError`),
+    and so is the grid's size against this machine's memory and disk
+    (:class:`mtjax.core.errors.ResourceError`, see :mod:`mtjax.engine.footprint`). Run inside
+    :func:`mtjax.engine.interrupt.stop_between_chunks`, SIGTERM and Ctrl-C stop it after the
+    chunk in flight, saved (:class:`mtjax.core.errors.Interrupted`).
 
     Args:
       base: params every run starts from.
@@ -65,7 +72,8 @@ def run_grid(
       block: runs per compiled call (default: all); bounds memory for very large grids.
       devices: shard the run axis over these (default: all local devices).
       progress: show a progress bar over chunks (None: only on a terminal).
-      checkpoint: a directory to save progress in after every chunk and resume from.
+      checkpoint: a directory to save progress in after every chunk and resume from; it is
+        locked while the grid runs (:class:`mtjax.core.errors.DirectoryInUse`).
       fresh: discard an existing checkpoint instead of resuming it.
       on_chunk: called with a :class:`mtjax.engine.execute.Progress` after every chunk.
 
@@ -74,13 +82,23 @@ def run_grid(
       depend on ``chunk``, ``block``, ``devices`` or on resuming.
     """
     grid = prepare(
-        base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, chunk, block
+        base,
+        axes,
+        seeds,
+        seed,
+        teachers,
+        teacher_episodes,
+        per_run_teachers,
+        chunk,
+        block,
+        disk_at=checkpoint,
     )
-    store = None
-    if checkpoint is not None:
-        store = Checkpoint(checkpoint, grid.fingerprint, fresh=fresh)
+    store = None if checkpoint is None else Checkpoint(checkpoint, grid.fingerprint, fresh=fresh)
     blocks: list[Block] = []
-    execute(grid, blocks.append, devices=devices, progress=progress, store=store, on_chunk=on_chunk)
+    with store or nullcontext():  # holds the checkpoint's lock while the grid runs
+        execute(
+            grid, blocks.append, devices=devices, progress=progress, store=store, on_chunk=on_chunk
+        )
     return _result(grid.configs, seeds, blocks, _names(teachers))
 
 
@@ -103,9 +121,24 @@ class Prepared(NamedTuple):
 
 
 def prepare(
-    base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, chunk, block
+    base,
+    axes,
+    seeds,
+    seed,
+    teachers,
+    teacher_episodes,
+    per_run_teachers,
+    chunk,
+    block,
+    *,
+    streaming: bool = False,
+    disk_at: str | Path | None = None,
 ) -> Prepared:
-    """Checks every input (before anything compiles), then stacks, keys and trains teachers."""
+    """Checks every input (before anything compiles), then stacks, keys and trains teachers.
+
+    ``streaming`` (one block's episodes in memory, every block's written) and ``disk_at`` (where
+    checkpoints and files go) say what the footprint check counts.
+    """
     axes = dict(axes or {})
     check_axes(axes)
     check_run_params(base)
@@ -116,6 +149,22 @@ def prepare(
     if isinstance(teachers, TeacherProfiles):
         check_teachers(teachers, base.env.height, base.env.width)
     configs = product(axes)
+    size = GridSize(
+        len(configs),
+        seeds,
+        base.n_episodes,
+        base.env.height * base.env.width,
+        _n_teachers(teachers),
+        per_run_teachers,
+        block,
+        chunk,
+    )
+    needs = grid_needs(
+        size, holds_all=not streaming, checkpoint=disk_at is not None, files=streaming
+    )
+    check_fits(
+        needs, what=f"the grid ({size.describe()})", key="seeds", value=seeds, disk_at=disk_at
+    )
     params, seed_index = stack(base, configs, seeds)
     runs_root, teachers_root = experiment_keys(seed)
     keys = run_keys(runs_root, params, seed_index)
@@ -157,6 +206,9 @@ def execute(
             store.save(p)
         if on_chunk is not None:
             on_chunk(p)
+        interrupt.check()  # a SIGTERM or Ctrl-C while the chunk ran: stop, it is saved
+
+    interrupt.check()
 
     run_blocks(
         grid.keys,
@@ -184,6 +236,14 @@ def _result(configs, seeds, blocks: list[Block], names) -> GridResult:
     arrays = {k: v.reshape(*shape, *v.shape[1:]) for k, v in named_metrics(metrics).items()}
     finite = np.concatenate([b.finite for b in blocks]).reshape(shape)
     return GridResult(configs, arrays, finite, names)
+
+
+def _n_teachers(teachers) -> int:
+    if teachers is None:
+        return 0
+    if isinstance(teachers, TeacherProfiles):
+        return teachers.n_teachers
+    return teachers.q.shape[0]
 
 
 def _names(teachers) -> tuple[str, ...]:
