@@ -15,8 +15,9 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from mtjax.cli.config import ExperimentSpec
 from mtjax.core.errors import ConfigError
-from mtjax.engine import io
+from mtjax.engine import footprint, io
 
 log = logging.getLogger(__name__)
 
@@ -100,3 +101,34 @@ def claim(outdir: str | Path, cfg: DictConfig, fresh: bool = False) -> bool:
 def release(outdir: str | Path) -> None:
     """After a finished study: its checkpoint is no longer needed."""
     shutil.rmtree(checkpoint_dir(outdir), ignore_errors=True)
+
+
+def check_fits(specs: list[ExperimentSpec], outdir: str | Path) -> None:
+    """Refuses a study whose memory or disk estimate exceeds this machine's.
+
+    Raises:
+      mtjax.core.errors.ResourceError: with the estimate, what is available and the ways out.
+    """
+    sizes = [
+        footprint.GridSize(
+            s.n_configs,
+            s.seeds,
+            s.base.n_episodes,
+            s.base.env.height * s.base.env.width,
+            0 if s.teachers is None else s.teachers.n_teachers,
+            s.per_run_teachers,
+            s.block,
+            s.chunk,
+        )
+        for s in specs
+    ]
+    needs = footprint.study_needs(sizes, checkpoint=any(s.checkpoint for s in specs))
+    parts = "; ".join(f"{s.name}: {size.describe()}" for s, size in zip(specs, sizes, strict=True))
+    seeds = sorted({s.seeds for s in specs})
+    footprint.check_fits(
+        needs,
+        what=f"the study ({parts})",
+        key="runs.seeds",
+        value=seeds[0] if len(seeds) == 1 else seeds,
+        disk_at=outdir,
+    )

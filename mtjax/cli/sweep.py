@@ -5,10 +5,17 @@ Hydra composes the config from ``conf/``; :func:`run` turns it into experiments 
 and prints a short summary. Outputs land in Hydra's run directory (``hydra.run.dir``). ``-m``
 sweeps what changes the compiled program, e.g. ``-m +exp=drift env.drift_interval=5,10,20``;
 lists of numbers (``advice.rho=[0.2,0.6]``) stay inside one vmapped program.
+
+What a user meets ends in one ``mtjax: error:`` line, no traceback (``debug=true`` shows it):
+exit 2 for a study that cannot run as asked (a bad value, too large for this machine, runs gone
+non-finite), exit 1 for one the machine stopped (disk full, the run directory in use). SIGTERM
+and Ctrl-C stop after the chunk in flight, print the command that resumes, and exit 143 / 130.
 """
 
 from __future__ import annotations
 
+import shlex
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -19,10 +26,13 @@ from omegaconf import DictConfig, OmegaConf
 
 from mtjax.analysis.tables import config_labels
 from mtjax.cli import rundir
-from mtjax.cli.config import build_experiments, register_schema
+from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
 from mtjax.cli.pipeline import Study, run_study
+from mtjax.core.errors import DirectoryInUse, StorageError
+from mtjax.engine import interrupt
 from mtjax.engine.compile_cache import use_compile_cache
 from mtjax.engine.devices import use_cpu_cores
+from mtjax.engine.lock import DirectoryLock
 from mtjax.engine.validate import ConfigError, NumericalError
 
 
@@ -39,18 +49,49 @@ def run(cfg: DictConfig, outdir: str | Path, overrides: Sequence[str] = ()) -> S
       The :class:`mtjax.cli.pipeline.Study`.
     """
     specs = build_experiments(cfg, tuple(overrides))
+    rundir.check_fits(specs, outdir)
     header = "\n".join(f"# {s.name}: {' '.join(s.overrides)}" for s in specs if s.overrides)
-    rundir.claim(outdir, cfg, fresh=cfg.runs.fresh)
-    study = run_study(
-        specs,
-        outdir,
-        name=cfg.experiment,
-        config_yaml=(header + "\n" if header else "") + OmegaConf.to_yaml(cfg, resolve=True),
-        figures=cfg.report.figures,
-        audit=cfg.report.audit,
-    )
-    rundir.release(outdir)
+    with DirectoryLock(outdir):
+        rundir.claim(outdir, cfg, fresh=cfg.runs.fresh)
+        study = run_study(
+            specs,
+            outdir,
+            name=cfg.experiment,
+            config_yaml=(header + "\n" if header else "") + OmegaConf.to_yaml(cfg, resolve=True),
+            figures=cfg.report.figures,
+            audit=cfg.report.audit,
+        )
+        rundir.release(outdir)
     return study
+
+
+def resume_command(outdir: str | Path, argv: Sequence[str] | None = None) -> str:
+    """The command line that resumes the study in ``outdir``: this one, with its run directory."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not any(a.startswith("hydra.run.dir=") for a in args):
+        args.append(f"hydra.run.dir={outdir}")
+    return shlex.join(["python", *_program(), *args])
+
+
+def _program() -> list[str]:
+    """How this process was started: ``-m mtjax.sweep``, ``-m mtjax.cli.sweep`` or a script."""
+    path = Path(sys.argv[0])
+    for module in ("mtjax.cli.sweep", "mtjax.sweep"):
+        if path.with_suffix("").parts[-len(module.split(".")) :] == tuple(module.split(".")):
+            return ["-m", module]
+    return [sys.argv[0]]
+
+
+def interrupted_text(signum: int, outdir: str | Path, checkpoint: bool) -> str:
+    """What an interrupted study prints: what is kept and the command that resumes it."""
+    name = signal.Signals(signum).name
+    if not checkpoint:
+        return f"mtjax: interrupted by {name}; nothing was saved (runs.checkpoint=false)"
+    return (
+        f"mtjax: interrupted by {name}; every finished chunk is saved in "
+        f"{rundir.checkpoint_dir(outdir)}\n"
+        f"mtjax: to resume, run the same command: {resume_command(outdir)}"
+    )
 
 
 def summary_text(study: Study) -> str:
@@ -78,19 +119,29 @@ def summary_text(study: Study) -> str:
 register_schema()
 
 
-@hydra.main(config_path="../../conf", config_name="config", version_base="1.3")
+# An absolute path: relative to this file, Hydra resolves it as a package when the entry point is
+# the shim ``python -m mtjax.sweep``, and finds no conf/ there.
+@hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     """The Hydra entry point: one job of a run or multirun."""
     use_cpu_cores()
     use_compile_cache(cfg.runs.compile_cache)
     hc = HydraConfig.get()
+    outdir = hc.runtime.output_dir
     try:
-        study = run(cfg, hc.runtime.output_dir, list(hc.overrides.task))
-    except (ConfigError, NumericalError) as err:
+        with interrupt.stop_between_chunks():
+            study = run(cfg, outdir, list(hc.overrides.task))
+    except KeyboardInterrupt as err:  # mtjax.core.errors.Interrupted, or a Ctrl-C outside a grid
+        signum = getattr(err, "signum", signal.SIGINT)
+        print(interrupted_text(signum, outdir, cfg.runs.checkpoint), file=sys.stderr)
+        sys.exit(128 + signum)
+    except (ConfigError, NumericalError, StorageError, DirectoryInUse) as err:
         if cfg.debug:
             raise
         print(f"mtjax: error: {err}", file=sys.stderr)  # no traceback (debug=true shows it)
-        sys.exit(2)
+        if isinstance(err, StorageError):
+            print(f"mtjax: to resume: {resume_command(outdir)}", file=sys.stderr)
+        sys.exit(1 if isinstance(err, StorageError | DirectoryInUse) else 2)
     print(summary_text(study))
 
 
