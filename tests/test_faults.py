@@ -89,6 +89,12 @@ def test_a_stream_too_large_for_the_disk_is_refused(tmp_path, monkeypatch):
         stream_grid(BASE, AXES, out=tmp_path, **KW)
 
 
+def test_a_block_too_large_for_the_accelerators_is_refused(monkeypatch):
+    monkeypatch.setattr(footprint, "available_device_memory", lambda: 2**20)
+    with pytest.raises(ResourceError, match=r"of accelerator memory per block .*1.0 MiB"):
+        mtjax.run_grid(BASE, AXES, **{**KW, "seeds": 10**4, "block": 10**4})
+
+
 def test_the_estimate_counts_episodes_and_blocks():
     size = footprint.GridSize(25, 50, 1000, 100, 5, block=250, chunk=100)
     held = footprint.grid_needs(size, holds_all=True, checkpoint=True, files=False)

@@ -78,10 +78,11 @@ class GridSize(NamedTuple):
 
 
 class Needs(NamedTuple):
-    """Bytes by part, in memory at the peak and on disk at the end."""
+    """Bytes by part: in memory at the peak, on disk at the end, on accelerators (GPU) at once."""
 
     memory: dict[str, int]
     disk: dict[str, int]
+    device: dict[str, int]  # what one compiled call of a block holds on its devices
 
 
 def grid_needs(size: GridSize, *, holds_all: bool, checkpoint: bool, files: bool) -> Needs:
@@ -113,7 +114,12 @@ def grid_needs(size: GridSize, *, holds_all: bool, checkpoint: bool, files: bool
         disk["checkpoints"] = held * (size.n_episodes * size.record + 2 * size.state)
     if files:
         disk["episode files"] = runs * size.n_episodes * size.record
-    return Needs(memory, disk)
+    device = {
+        "the chunk in flight": memory["the chunk in flight"],
+        "Q-tables": 2 * block * size.state,
+        "teachers": teachers * (block if size.per_run_teachers else 1),
+    }
+    return Needs(memory, disk, device)
 
 
 def study_needs(sizes: list[GridSize], *, checkpoint: bool) -> Needs:
@@ -126,7 +132,8 @@ def study_needs(sizes: list[GridSize], *, checkpoint: bool) -> Needs:
     peak = max(grids, key=lambda n: sum(n.memory.values())).memory
     memory = {**peak, "episode frames": frames}
     disk = {k: sum(n.disk.get(k, 0) for n in grids) for k in grids[0].disk}
-    return Needs(memory, disk)
+    device = max(grids, key=lambda n: sum(n.device.values())).device
+    return Needs(memory, disk, device)
 
 
 def available_memory() -> int | None:
@@ -158,6 +165,22 @@ def _cgroup_limits() -> list[int]:
         if text.isdigit():
             limits.append(int(text))
     return limits
+
+
+def available_device_memory() -> int | None:
+    """The memory of the local accelerators together (None on CPU, or if they do not say).
+
+    The run axis is sharded over them, so a block's compiled call spreads over all of them.
+    """
+    import jax
+
+    devices = jax.local_devices()
+    if not devices or devices[0].platform == "cpu":
+        return None
+    limits = [(d.memory_stats() or {}).get("bytes_limit") for d in devices]
+    if not all(limits):
+        return None
+    return min(limits) * len(limits)
 
 
 def available_disk(path: str | Path) -> int:
@@ -209,6 +232,14 @@ def check_fits(
             value,
             f"{what} needs about {human(memory)} of memory ({_parts(needs.memory)}), more than "
             f"the {human(limit)} this machine has; {WAYS_OUT}",
+        )
+    device, limit = sum(needs.device.values()), available_device_memory()
+    if limit is not None and device > limit:
+        raise ResourceError(
+            key,
+            value,
+            f"{what} needs about {human(device)} of accelerator memory per block "
+            f"({_parts(needs.device)}), more than the {human(limit)} the devices have; {WAYS_OUT}",
         )
     disk = sum(needs.disk.values())
     if disk_at is None or not disk:
