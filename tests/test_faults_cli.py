@@ -140,3 +140,12 @@ def test_sigterm_a_damaged_checkpoint_and_a_full_disk_each_resume_bit_identical(
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     assert "resuming" in resumed.stdout + resumed.stderr
     assert_same_results(tmp_path, clean)
+
+
+def test_the_resume_command_is_the_one_given_with_its_directory(monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["/v/mtjax/sweep.py", "+exp=drift", "advice.rho=[0.5]"])
+    want = "python -m mtjax.sweep +exp=drift 'advice.rho=[0.5]' hydra.run.dir=/x/run"
+    assert sweep.resume_command("/x/run") == want
+    monkeypatch.setattr(sys, "argv", ["/v/mtjax/cli/sweep.py", "-m", "+exp=drift"])
+    want = "python -m mtjax.cli.sweep -m +exp=drift hydra.sweep.dir=/x/sweep"
+    assert sweep.resume_command("/x/sweep/3") == want

@@ -68,8 +68,11 @@ def run(cfg: DictConfig, outdir: str | Path, overrides: Sequence[str] = ()) -> S
 def resume_command(outdir: str | Path, argv: Sequence[str] | None = None) -> str:
     """The command line that resumes the study in ``outdir``: this one, with its run directory."""
     args = list(sys.argv[1:] if argv is None else argv)
-    if not any(a.startswith("hydra.run.dir=") for a in args):
-        args.append(f"hydra.run.dir={outdir}")
+    key, where = "hydra.run.dir", Path(outdir)
+    if "-m" in args or "--multirun" in args:  # every job of the sweep resumes in its own dir
+        key, where = "hydra.sweep.dir", where.parent
+    if not any(a.startswith(f"{key}=") for a in args):
+        args.append(f"{key}={where}")
     return shlex.join(["python", *_program(), *args])
 
 
