@@ -24,6 +24,7 @@ from mtjax.engine import footprint, io
 from mtjax.engine.checkpoint import Checkpoint
 from mtjax.engine.interrupt import stop_between_chunks
 from mtjax.engine.lock import LOCK_NAME, DirectoryLock
+from mtjax.engine.metrics import COUNTERS
 from mtjax.engine.stream import stream_grid
 
 BASE = mtjax.drift_run(n_episodes=20)
@@ -99,9 +100,10 @@ def test_the_estimate_counts_episodes_and_blocks():
     size = footprint.GridSize(25, 50, 1000, 100, 5, block=250, chunk=100)
     held = footprint.grid_needs(size, holds_all=True, checkpoint=True, files=False)
     streamed = footprint.grid_needs(size, holds_all=False, checkpoint=True, files=True)
-    assert held.memory["episode records"] == 2 * 1250 * 1000 * (9 + 8 * 5)
-    assert streamed.memory["episode records"] == 2 * 250 * 1000 * (9 + 8 * 5)
-    assert streamed.disk["episode files"] == 1250 * 1000 * 49
+    record = 9 + 4 * len(COUNTERS) + 8 * 5  # return, success, length, counters; per teacher
+    assert held.memory["episode records"] == 2 * 1250 * 1000 * record
+    assert streamed.memory["episode records"] == 2 * 250 * 1000 * record
+    assert streamed.disk["episode files"] == 1250 * 1000 * record
     assert held.disk["checkpoints"] == 5 * streamed.disk["checkpoints"]
 
 

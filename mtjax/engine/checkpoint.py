@@ -29,8 +29,8 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from mtjax.core.credit import Scores
 from mtjax.core.errors import ConfigError
-from mtjax.core.selection import Scores
 from mtjax.engine import io
 from mtjax.engine.execute import Progress
 from mtjax.engine.lock import LOCK_NAME, DirectoryLock
@@ -39,7 +39,7 @@ from mtjax.engine.rollout import EpisodeMetrics, RunState
 log = logging.getLogger(__name__)
 
 _STATE = jax.tree.structure(RunState(q=0, scores=Scores(0, 0, 0)))
-_METRICS = jax.tree.structure(EpisodeMetrics(0, 0, 0, 0, 0))
+_METRICS = jax.tree.structure(EpisodeMetrics(*[0] * len(EpisodeMetrics._fields)))
 
 
 def fingerprint(*parts) -> str:

@@ -17,20 +17,23 @@ import shutil
 from pathlib import Path
 from typing import NamedTuple
 
+from mtjax.core.credit import Scores
 from mtjax.core.env import N_ACTIONS
 from mtjax.core.errors import ResourceError
+from mtjax.engine.metrics import COUNTERS
 
 # Bytes per run and episode of the records a run returns: return (float32), success (bool),
-# length (int32), then per teacher advised steps (int32) and score (float32).
-RECORD_BYTES, RECORD_TEACHER_BYTES = 9, 8
+# length (int32), an int32 per counter (mtjax.engine.metrics.COUNTERS), then per teacher advised
+# steps (int32) and score (float32).
+RECORD_BYTES, RECORD_TEACHER_BYTES = 9 + 4 * len(COUNTERS), 8
 # Bytes per run and episode of a chunk in flight: its episode table (10 uint32 words), the
 # stretch's result buffers (3 words, 4 float32 per teacher) and the records it hands back.
 WORK_BYTES, WORK_TEACHER_BYTES = 52, 16
 # Bytes per run of its stacked params, key and placement indices (about 60 scalars).
 RUN_BYTES = 256
 # Bytes per row of the CLI's episode frame: seven 8-byte key columns (experiment, swept and
-# constant axes, seed, episode), return, success, length, advised; 4 per teacher column.
-FRAME_BYTES, FRAME_TEACHER_BYTES = 69, 4
+# constant axes, seed, episode), return, success, length, advised, the counters; 4 per teacher.
+FRAME_BYTES, FRAME_TEACHER_BYTES = 69 + 4 * len(COUNTERS), 4
 
 WAYS_OUT = (
     "ways out: fewer seeds or episodes; runs.block (block= in Python) bounds the runs one "
@@ -70,8 +73,8 @@ class GridSize(NamedTuple):
 
     @property
     def state(self) -> int:
-        """Bytes of one run's carry: its Q-table and three float32 scores per teacher."""
-        return 4 * self.n_states * N_ACTIONS + 12 * self.n_teachers
+        """Bytes of one run's carry: its Q-table and a float32 per teacher per score field."""
+        return 4 * self.n_states * N_ACTIONS + 4 * len(Scores._fields) * self.n_teachers
 
     def describe(self) -> str:
         return f"{self.n_configs} configurations × {self.seeds} seeds × {self.n_episodes} episodes"

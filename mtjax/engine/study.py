@@ -26,6 +26,7 @@ from mtjax.engine.execute import (
 )
 from mtjax.engine.footprint import GridSize, check_fits, grid_needs
 from mtjax.engine.grid import product, run_keys, stack
+from mtjax.engine.mechanisms import check_mechanisms
 from mtjax.engine.results import GridResult, named_metrics
 from mtjax.engine.rollout import RunParams
 from mtjax.engine.training import train_per_run, train_shared
@@ -140,7 +141,7 @@ def prepare(
     checkpoints and files go) say what the footprint check counts.
     """
     axes = dict(axes or {})
-    check_axes(axes)
+    check_axes(axes, base)
     check_run_params(base)
     check_counts(
         **{"runs.seeds": seeds, "teachers.episodes": teacher_episodes, "runs.chunk": chunk},
@@ -148,7 +149,8 @@ def prepare(
     )
     if isinstance(teachers, TeacherProfiles):
         check_teachers(teachers, base.env.height, base.env.width)
-    configs = product(axes)
+    check_mechanisms(base, _n_teachers(teachers))
+    configs = product(axes, base)
     size = GridSize(
         len(configs),
         seeds,
@@ -243,7 +245,7 @@ def _n_teachers(teachers) -> int:
         return 0
     if isinstance(teachers, TeacherProfiles):
         return teachers.n_teachers
-    return teachers.q.shape[0]
+    return teachers.q.shape[-3]
 
 
 def _names(teachers) -> tuple[str, ...]:
