@@ -197,6 +197,15 @@ def _ask_important(params, packed, i_s, x):
     return asked & (i_s >= params.threshold), asked
 
 
+# Default thresholds, from the study's own trained agents (docs/SPEC_READINGS.md, "Advising
+# strategies"): t is about the median importance I(s) over the states of the five drift
+# specialists (1,000 training episodes: quartiles 1.1, 3.0, 5.1), so an importance teacher
+# speaks in the more important half of its states; t_S is about the median Q-range of a student
+# after 1,000 drift episodes alone (quartiles 0.66, 0.85, 1.06), so a trained student asks in
+# about half of its states and an untrained one (all zeros) everywhere.
+THRESHOLD = 3.0
+ASK_THRESHOLD = 0.8
+
 STRATEGIES: dict[str, Advice] = {
     "always": OMEGA,
     "importance": strategy("importance", _important),
@@ -216,8 +225,8 @@ class AdviceParams:
     # the strategies' numbers: not folded into run keys, so runs that differ only in them share
     # their random numbers (paired comparisons of budgets and thresholds)
     budget: Array = np.float32(np.inf)  # () float32 B, advised steps a run may take
-    threshold: Array = np.float32(0.0)  # () float32 t, teacher importance
-    ask_threshold: Array = np.float32(0.0)  # () float32 t_S, student uncertainty
+    threshold: Array = np.float32(THRESHOLD)  # () float32 t, teacher importance
+    ask_threshold: Array = np.float32(ASK_THRESHOLD)  # () float32 t_S, student uncertainty
     sigma_per_episode: bool = static_field(False)  # True: one offset per episode, not per step
     rule: Advice = static_field(OMEGA)  # what a consulted teacher advises
     extra: Any = ()  # a user rule's own numbers: a dict of () float32 leaves (sweep axes)
@@ -231,8 +240,8 @@ def advice_params(
     sigma_per_episode: bool = False,
     strategy: str = "always",
     budget: float = float("inf"),
-    threshold: float = 1.0,
-    ask_threshold: float = 1.0,
+    threshold: float = THRESHOLD,
+    ask_threshold: float = ASK_THRESHOLD,
     rule: Advice | None = None,
     extra: Mapping[str, float] | None = None,
 ) -> AdviceParams:
