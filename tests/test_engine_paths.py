@@ -159,12 +159,25 @@ def test_one_run_alone_equals_the_reference_scan(name):
     assert_same(got, jax.tree.map(lambda x: x[0], want))
 
 
-@pytest.mark.parametrize(("group", "stretch", "chunk"), [(1, 100, None), (5, 4, 5)])
+@pytest.mark.parametrize(("group", "stretch", "chunk"), [(1, 100, None), (5, 4, 5), (0, 100, 4)])
 @pytest.mark.parametrize("name", ["bias", "user_rules"])
 def test_grouping_stretches_and_chunks_change_nothing(name, group, stretch, chunk):
     keys, params, teachers, want = case(name)
     got = run_block(keys, params, teachers, group=group, chunk=chunk, stretch=stretch)
     assert_same(got, want)
+
+
+def test_the_accelerator_grouping_is_one_group_per_device(monkeypatch):
+    """On a GPU a device's runs step as one group; on CPU in groups of GROUP (same results: the
+    test above runs group=0 on CPU)."""
+    from mtjax.engine import execute
+
+    class Fake:
+        platform = "gpu"
+
+    assert execute.group_for(None) == execute.GROUP
+    monkeypatch.setattr(execute.jax, "local_devices", lambda: [Fake()])
+    assert execute.group_for(None) == 0
 
 
 def test_the_counted_wrong_advice_is_the_wrong_branch():

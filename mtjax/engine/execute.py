@@ -58,7 +58,18 @@ def experiment_keys(seed: int) -> tuple[PRNGKey, PRNGKey]:
     return runs_root, teachers_root
 
 
-GROUP = 50  # runs that step together until the slowest of them finishes its stretch
+GROUP = 50  # runs that step together until the slowest of them finishes its stretch (CPU)
+
+
+def group_for(mesh: Mesh | None) -> int:
+    """The lanes per group for the devices of ``mesh``: :data:`GROUP` on CPU, where a step loop
+    over 50 lanes keeps its buffers in cache and lanes idle little; on an accelerator every run
+    of a device's share of the block in one group (0), since a wide step costs about what a
+    narrow one does there and every group is one more sequential loop."""
+    devices = jax.local_devices() if mesh is None else mesh.devices.ravel()
+    return GROUP if devices[0].platform == "cpu" else 0
+
+
 STRETCH = 100  # at most this many episodes per step loop (see play_stretches)
 
 
@@ -269,7 +280,7 @@ def run_block(
     block: int = 0,
     resume: Progress | None = None,
     on_chunk: Callable[[Progress], None] | None = None,
-    group: int = GROUP,
+    group: int | None = None,
     stretch: int = STRETCH,
 ) -> tuple[RunState, EpisodeMetrics]:
     """Runs one block of runs to the end, chunk by chunk.
@@ -285,7 +296,8 @@ def run_block(
       resume: a :class:`Progress` of this block to continue from, its ``metrics`` holding every
         episode done so far.
       on_chunk: called after every chunk with the block's :class:`Progress`.
-      group: runs per device that step together (consecutive runs: configuration-major grids
+      group: runs per device that step together (default :func:`group_for` the devices; 0 is
+        every run of a device in one group; consecutive runs: configuration-major grids
         keep a configuration's seeds, which finish at similar times, together).
       stretch: at most this many episodes per step loop inside a chunk (see play_stretches).
 
@@ -296,7 +308,8 @@ def run_block(
     chunk = min(chunk or n_episodes, n_episodes)
     n_teachers = 0 if teachers is None else teachers.q.shape[-3]
     n_devices = 1 if mesh is None else mesh.size
-    lay = layout(n_runs, n_devices, group)
+    group = group_for(mesh) if group is None else group
+    lay = layout(n_runs, n_devices, group or n_runs)
     place = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.order), tree)  # noqa: E731
     unplace = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.positions), tree)  # noqa: E731
     goal_noise = goal_noise_needed(params, teachers) and bool(
