@@ -88,7 +88,7 @@ def budget_table(
                 "spent_out": np.nan if spent is None else spent.notna().mean(),
             }
         )
-    return pd.DataFrame(rows)
+    return settings_first(pd.DataFrame(rows))
 
 
 def paired_differences(
@@ -127,7 +127,7 @@ def paired_differences(
                     "verdict": verdict,
                 }
             )
-    return pd.DataFrame(rows)
+    return settings_first(pd.DataFrame(rows))
 
 
 def winners(table: pd.DataFrame) -> pd.DataFrame:
@@ -150,7 +150,7 @@ def winners(table: pd.DataFrame) -> pd.DataFrame:
                 "clear": clear,
             }
         )
-    return pd.DataFrame(rows)
+    return settings_first(pd.DataFrame(rows))
 
 
 def _budget_positions(budgets: Sequence[float]) -> tuple[dict[float, float], list[str]]:
@@ -166,7 +166,13 @@ def _colours(strategies: Sequence[str]) -> dict[str, str]:
     return {s: OKABE_ITO[i % len(OKABE_ITO)] for i, s in enumerate(strategies)}
 
 
-def _ordered(names) -> list[str]:
+def settings_first(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` with drift settings before bias ones (as the paper shows them), stably."""
+    rank = frame["where"].str.startswith("bias").astype(int)
+    return frame.iloc[np.argsort(rank.to_numpy(), kind="stable")].reset_index(drop=True)
+
+
+def ordered_strategies(names) -> list[str]:
     """Strategies in the order of :data:`mtjax.core.advice.STRATEGIES`, then any others."""
     names = list(dict.fromkeys(names))
     return [s for s in STRATEGIES if s in names] + [s for s in names if s not in STRATEGIES]
@@ -176,7 +182,7 @@ def budget_figure(table: pd.DataFrame) -> Figure:
     """Mean return against budget (log axis, ∞ at the right), a panel per setting, a line per
     strategy with its 95% CI as a band."""
     wheres = list(dict.fromkeys(table["where"]))
-    strategies = _ordered(table["strategy"])
+    strategies = ordered_strategies(table["strategy"])
     colours = _colours(strategies)
     fig = Figure(figsize=(4.2 * len(wheres), 3.8), layout="constrained")
     axes = fig.subplots(1, len(wheres), squeeze=False)[0]
@@ -219,7 +225,7 @@ def spent_curves(episodes: pd.DataFrame, parts: Mapping[str, Part]) -> pd.DataFr
 def spent_figure(curves: pd.DataFrame, budgets: Sequence[float]) -> Figure:
     """Advice spent over episodes: a panel per setting, a line per strategy, a style per budget."""
     wheres = list(dict.fromkeys(curves["where"]))
-    strategies = _ordered(curves["strategy"])
+    strategies = ordered_strategies(curves["strategy"])
     colours = _colours(strategies)
     styles = dict(zip(budgets, ["-", "--", ":", "-."], strict=False))
     fig = Figure(figsize=(4.2 * len(wheres), 3.8), layout="constrained")
@@ -251,7 +257,7 @@ def selection_figure(runs: pd.DataFrame, parts: Mapping[str, Part], names: Seque
     for ax, where in zip(axes, wheres, strict=True):
         mine = runs[(runs["where"] == where) & (runs["budget"] > 0)]
         table = mine.groupby(["strategy", "budget"], sort=True)[shares].mean()
-        order = {s: i for i, s in enumerate(_ordered(mine["strategy"]))}
+        order = {s: i for i, s in enumerate(ordered_strategies(mine["strategy"]))}
         table = table.sort_index(key=lambda ix: ix.map(order) if ix.name == "strategy" else ix)
         labels = [f"{s}\nB={'∞' if not np.isfinite(b) else f'{b:,.0f}'}" for s, b in table.index]
         bottom = np.zeros(len(table))

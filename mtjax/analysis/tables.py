@@ -17,7 +17,16 @@ from scipy import stats as sps
 
 from mtjax.engine.metrics import COUNTERS, share_column
 
-DEFAULT_KEYS: tuple[str, ...] = ("experiment", "rho", "omega", "sigma", "drift_interval")
+DEFAULT_KEYS: tuple[str, ...] = (
+    "experiment",
+    "rho",
+    "omega",
+    "sigma",
+    "drift_interval",
+    "budget",
+    "threshold",
+    "ask_threshold",
+)
 NO_DRIFT: frozenset[str] = frozenset({"bias"})  # experiments with a single fixed goal
 ADVISED_PREFIX = "advised_T"
 SHARE_PREFIX = "share_T"

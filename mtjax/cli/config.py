@@ -17,7 +17,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from mtjax.core.advice import advice_params
+from mtjax.core.advice import ASK_THRESHOLD, STRATEGIES, THRESHOLD, advice_params
 from mtjax.core.qlearning import agent_params
 from mtjax.core.selection import RULES, selection_params
 from mtjax.core.teachers import DRIFT_GOALS, TeacherProfiles, teacher_profiles
@@ -31,6 +31,8 @@ from mtjax.engine.validate import (
     check_teachers,
 )
 
+# The advising strategies' sweepable numbers and their defaults (SPEC.md, "Advising strategies").
+STRATEGY_AXES = {"budget": math.inf, "threshold": THRESHOLD, "ask_threshold": ASK_THRESHOLD}
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 SCHEMA = "schema"
 COMPOSITE_KEYS = ("exp", "parts", "experiment")  # a composite's own, not passed on to its parts
@@ -90,6 +92,10 @@ class AdviceConf:
     omega: list[float] = field(default_factory=lambda: [0.2, 0.4, 0.6, 0.8, 1.0])
     sigma: list[float] = field(default_factory=lambda: [0.0])
     sigma_per_episode: bool = False
+    strategy: str = "always"
+    budget: list[float] = field(default_factory=lambda: [math.inf])
+    threshold: list[float] = field(default_factory=lambda: [THRESHOLD])
+    ask_threshold: list[float] = field(default_factory=lambda: [ASK_THRESHOLD])
 
 
 @dataclass
@@ -118,6 +124,7 @@ class RunsConf:
 class ReportConf:
     figures: bool = True
     audit: bool = False
+    advising: bool = False  # the advising-strategies section and figures (+exp=advising)
 
 
 @dataclass
@@ -287,9 +294,11 @@ def _merge(overrides: list[str]) -> tuple[str, ...]:
 
 def _experiment(cfg: DictConfig, overrides: tuple[str, ...]) -> ExperimentSpec:
     env, runs, adv, t = cfg.env, cfg.runs, cfg.advice, cfg.teachers
-    for name in ("rho", "omega", "sigma"):
+    for name in ("rho", "omega", "sigma", *STRATEGY_AXES):
         if len(adv[name]) == 0:
             raise ConfigError(f"advice.{name}", [], "a non-empty list of numbers")
+    if adv.strategy not in STRATEGIES:
+        raise ConfigError("advice.strategy", adv.strategy, f"one of {list(STRATEGIES)}")
     if cfg.selection.rule not in RULES:
         raise ConfigError("selection.rule", cfg.selection.rule, f"one of {list(RULES)}")
     teachers = _teacher_profiles(t) if t.profiles else None
@@ -305,7 +314,12 @@ def _experiment(cfg: DictConfig, overrides: tuple[str, ...]) -> ExperimentSpec:
         reward=_reward(env.reward),
         agent=agent_params(**OmegaConf.to_container(cfg.agent)),
         advice=advice_params(
-            adv.rho[0], adv.omega[0], adv.sigma[0], sigma_per_episode=adv.sigma_per_episode
+            adv.rho[0],
+            adv.omega[0],
+            adv.sigma[0],
+            sigma_per_episode=adv.sigma_per_episode,
+            strategy=adv.strategy,
+            **{name: adv[name][0] for name in STRATEGY_AXES},
         ),
         selection=selection_params(**OmegaConf.to_container(cfg.selection)),
     )
@@ -316,6 +330,11 @@ def _experiment(cfg: DictConfig, overrides: tuple[str, ...]) -> ExperimentSpec:
         constants |= {"rho": 0.0, "omega": float("nan"), "sigma": float("nan")}
     else:
         axes = {name: [float(v) for v in adv[name]] for name in ("rho", "omega", "sigma")}
+        axes |= {  # the strategies' numbers are axes (and columns) where they are set
+            name: [float(v) for v in adv[name]]
+            for name, default in STRATEGY_AXES.items()
+            if [float(v) for v in adv[name]] != [default]
+        }
     check_run_params(base)
     if teachers is not None:
         check_teachers(teachers, env.height, env.width)

@@ -23,6 +23,7 @@ import pandas as pd
 from mtjax.analysis.stats import BASELINE, study_stats
 from mtjax.analysis.tables import ADVISED_PREFIX, run_table, summary_table, teacher_columns
 from mtjax.cli import report
+from mtjax.cli.advising import advising_outputs
 from mtjax.cli.config import ExperimentSpec
 from mtjax.engine import io
 from mtjax.engine.execute import experiment_keys
@@ -170,6 +171,7 @@ def run_study(
     config_yaml: str = "",
     figures: bool = True,
     audit: bool = False,
+    advising: bool = False,
 ) -> Study:
     """Runs every experiment, then writes the study's outputs into ``outdir``.
 
@@ -183,6 +185,7 @@ def run_study(
       config_yaml: the resolved config, written as ``config.yaml``.
       figures: draw the figures whose data exists.
       audit: append ``mtjax.audit.report.audit_markdown`` to the report.
+      advising: draw the advising study's figures and add its section to the report.
 
     Returns:
       The :class:`Study`.
@@ -214,6 +217,8 @@ def run_study(
         io.write_text(outdir / "config.yaml", config_yaml),
     ]
     pictures = report.draw_figures(outdir, specs, episodes, runs, summary) if figures else []
+    section, drawn = advising_outputs(outdir, specs, episodes, runs) if advising else ("", [])
+    pictures += drawn
     meta = {
         "study": name,
         "experiments": experiments,
@@ -228,6 +233,7 @@ def run_study(
         report.ReportInputs(name, outdir, specs, runs, summary, stats, meta, tuple(pictures)),
         audit=audit,
     )
+    text = f"{text}\n{section}\n" if section else text
     files += [*pictures, io.write_text(outdir / "report.md", text)]
     meta["wall_s"]["analysis"] = time.perf_counter() - start
     meta["wall_s"]["total"] = time.perf_counter() - started

@@ -60,6 +60,7 @@ def run(cfg: DictConfig, outdir: str | Path, overrides: Sequence[str] = ()) -> S
             config_yaml=(header + "\n" if header else "") + OmegaConf.to_yaml(cfg, resolve=True),
             figures=cfg.report.figures,
             audit=cfg.report.audit,
+            advising=cfg.report.advising,
         )
         rundir.release(outdir)
     return study

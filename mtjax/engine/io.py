@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import errno
 import json
+import math
 import os
 import tempfile
 from collections.abc import Callable, Iterator
@@ -101,8 +102,19 @@ def write_text(path: str | Path, text: str) -> Path:
 
 
 def write_json(path: str | Path, value: object) -> Path:
-    """Writes ``value`` as indented JSON (NaN is not allowed: convert it to None first)."""
-    return write_text(path, json.dumps(value, indent=2, allow_nan=False) + "\n")
+    """Writes ``value`` as indented JSON. Infinite floats (a config's ``budget: inf``) are
+    written as the strings ``"inf"`` / ``"-inf"``; NaN is not allowed (convert it to None)."""
+    return write_text(path, json.dumps(_infinite_as_text(value), indent=2, allow_nan=False) + "\n")
+
+
+def _infinite_as_text(value: object) -> object:
+    if isinstance(value, dict):
+        return {k: _infinite_as_text(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_infinite_as_text(v) for v in value]
+    if isinstance(value, float) and value in (math.inf, -math.inf):
+        return "inf" if value > 0 else "-inf"
+    return value
 
 
 def write_csv(path: str | Path, frame: pd.DataFrame) -> Path:
