@@ -19,7 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from mtjax.analysis.tables import config_labels
 from mtjax.cli import rundir
-from mtjax.cli.config import build_experiments, register_schema
+from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
 from mtjax.cli.pipeline import Study, run_study
 from mtjax.engine.compile_cache import use_compile_cache
 from mtjax.engine.devices import use_cpu_cores
@@ -78,7 +78,7 @@ def summary_text(study: Study) -> str:
 register_schema()
 
 
-@hydra.main(config_path="../../conf", config_name="config", version_base="1.3")
+@hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     """The Hydra entry point: one job of a run or multirun."""
     use_cpu_cores()
