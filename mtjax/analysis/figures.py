@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from matplotlib import patheffects
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
@@ -88,9 +89,12 @@ def _smoothing(curves: pd.DataFrame, window: int) -> str:
     return f"{w}-episode moving average" if w > 1 else "per episode"
 
 
-def _line(ax, curve: pd.DataFrame, name: str, window: int, colour: str, label: str, **kw) -> None:
-    """The seed mean of ``name`` ("return" or "success", in %); with its 95% CI band only when
-    it is drawn as given (``window <= 1``), since smoothing the bounds would not give a CI."""
+def _line(
+    ax, curve: pd.DataFrame, name: str, window: int, colour: str, label: str, **kw
+) -> np.ndarray:
+    """Draws the seed mean of ``name`` ("return" or "success", in %) and returns it; with its
+    95% CI band only when it is drawn as given (``window <= 1``), since smoothing the bounds
+    would not give a CI."""
     mean = "mean_return" if name == "return" else "success_rate"
     scale = 100.0 if name == "success" else 1.0
     x, y = curve.index.to_numpy(), moving_average(curve[mean].to_numpy(), window) * scale
@@ -98,6 +102,24 @@ def _line(ax, curve: pd.DataFrame, name: str, window: int, colour: str, label: s
     if window <= 1:
         lo, hi = curve[f"{name}_lo"] * scale, curve[f"{name}_hi"] * scale
         ax.fill_between(x, lo, hi, color=colour, alpha=0.2, lw=0)
+    return y
+
+
+def _keep_lines_in_view(ax, lines: Sequence[np.ndarray], factor: float = 3.0) -> bool:
+    """Limits the y axis to the plotted means (with a margin) where confidence bands would
+    stretch it over ``factor`` times their spread, as with two seeds (t = 12.7). Returns
+    whether it did, so the figure can say that the bands are cut off."""
+    values = np.concatenate([np.asarray(y, float).ravel() for y in lines]) if lines else []
+    values = values[np.isfinite(values)] if len(values) else values
+    if not len(values):
+        return False
+    lo, hi = values.min(), values.max()
+    pad = max(0.15 * (hi - lo), 0.5)
+    bottom, top = ax.get_ylim()
+    if top - bottom <= factor * (hi - lo + 2 * pad):
+        return False
+    ax.set_ylim(lo - pad, hi + pad)
+    return True
 
 
 def selection_distribution(
@@ -105,14 +127,19 @@ def selection_distribution(
     path: str | Path,
     experiment: str = "bias",
     profiles: Mapping[str, Sequence[float]] | None = None,
+    names: Sequence[str] | None = None,
 ) -> Path:
     """Bar chart of each teacher's selection share (% of advised steps) in one experiment.
+
+    Each bar is labelled under the axis with the teacher's name (``names``, e.g. ``T0 goal
+    (0, 0)``) and its reward parameters, so no legend covers the bars or their labels.
 
     Args:
         data: Run table or summary table (both carry the ``advised_T*`` totals).
         path: PNG to write.
         experiment: Experiment to show.
-        profiles: Optional reward parameters per teacher, shown in the legend.
+        profiles: Optional reward parameters per teacher, shown under each name.
+        names: Display names of the teachers (default: :func:`teacher_names`).
 
     Returns:
         The path written.
@@ -121,23 +148,25 @@ def selection_distribution(
     counts = df[teacher_columns(df)].sum().to_numpy(dtype=float)
     total = counts.sum()
     shares = 100 * counts / total if total > 0 else np.zeros_like(counts)
-    names = teacher_names(counts.size, experiment)
+    names = list(names) if names and len(names) == counts.size else None
+    names = names or teacher_names(counts.size, experiment)
+    params = {k: v for k, v in (profiles or {}).items() if len(v) == counts.size}
+    labels = [
+        "\n".join([name.replace(" ", "\n", 1), *(f"{k}={v[i]:g}" for k, v in params.items())])
+        for i, name in enumerate(names)
+    ]
     n_runs = int(df["n_runs"].sum()) if "n_runs" in df else len(df)
     fig, (ax,) = _figure()
     colours = [OKABE_ITO[i % len(OKABE_ITO)] for i in range(counts.size)]
-    bars = ax.bar(names, shares, color=colours, edgecolor="black", lw=0.6)
-    ax.bar_label(bars, labels=[f"{s:.2f}%" for s in shares], padding=2)
-    params = {k: v for k, v in (profiles or {}).items() if len(v) == counts.size}
-    for i, bar in enumerate(bars):
-        bar.set_label(", ".join([names[i], *(f"{k}={v[i]:g}" for k, v in params.items())]))
+    bars = ax.bar(range(counts.size), shares, color=colours, edgecolor="black", lw=0.6)
+    ax.bar_label(bars, labels=[f"{s:.2f}%" for s in shares], padding=2, fontsize=9)
+    ax.set_xticks(range(counts.size), labels, fontsize=8)
     ax.set_ylim(0, max(shares.max(), 1.0) * 1.15)
     ax.set_xlabel("teacher")
     ax.set_ylabel("selection share (% of advised steps)")
     ax.set_title(
         f"Teacher selection, {experiment} experiment\n{n_runs} runs, {total:,.0f} advised steps"
     )
-    ax.tick_params(axis="x", labelsize=8)
-    ax.legend(fontsize=8, loc="upper left")
     return _save(fig, path)
 
 
@@ -171,7 +200,8 @@ def baseline_curve(
         _line(ax, curve, name, window, OKABE_ITO[0], label)
         _mark_drifts(ax, int(curve.index.max()) + 1 if len(curve) else 0, drift_interval)
         ax.set_ylabel(ylabel)
-        ax.legend(fontsize=8, loc="best")
+    handles = axes[0].get_legend_handles_labels()[0]  # below the panels: clear of the ticks
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
     axes[1].set_xlabel("episode")
     axes[0].set_title(f"Q-learning without teachers under drift ({_smoothing(rows, window)})")
     return _save(fig, path)
@@ -199,10 +229,13 @@ def heatmap(summary: pd.DataFrame, path: str | Path, experiment: str = "drift") 
     fig, (ax,) = _figure(size=(6.5, 5.6))
     image = ax.imshow(z, origin="lower", cmap="cividis", aspect="auto")
     lo, hi = np.nanmin(z), np.nanmax(z)
-    text = {"ha": "center", "va": "center", "fontsize": 8}
+    text = {"ha": "center", "va": "center", "fontsize": 8, "zorder": 3}
     for (i, j), v in np.ndenumerate(z):
         if np.isfinite(v):
-            ax.text(j, i, f"{v:.2f}", color="white" if v < (lo + hi) / 2 else "black", **text)
+            dark = v < (lo + hi) / 2
+            halo = [patheffects.withStroke(linewidth=1.5, foreground="black" if dark else "white")]
+            colour = "white" if dark else "black"
+            ax.text(j, i, f"{v:.2f}", color=colour, path_effects=halo, **text)
     if min(z.shape) >= 2 and lo < 0 < hi:
         ax.contour(np.ma.masked_invalid(z), levels=[0.0], colors="black", linewidths=2)
         zero = Line2D([], [], color="black", lw=2, label="zero return (success boundary)")
@@ -250,13 +283,15 @@ def trajectories(
         lines.append(("baseline (no teachers)", _curve(base), "black", "--"))
     zoom = min(zoom, int(curves["episode"].max()) + 1 if len(curves) else 0)
     fig, (whole, first) = _figure(ncols=2, size=(12.0, 4.6))
+    means = []
     for k, (label, curve, colour, ls) in enumerate(lines):
         colour = colour or OKABE_ITO[k % len(OKABE_ITO)]
         _line(whole, curve, "return", window, colour, label, ls=ls)
-        _line(first, curve[curve.index < zoom], "return", 1, colour, label, ls=ls)
+        means.append(_line(first, curve[curve.index < zoom], "return", 1, colour, label, ls=ls))
     _mark_drifts(first, zoom, drift_interval)
+    cut = ", bands cut off" if _keep_lines_in_view(first, means) else ""
     whole.set_title(f"Whole run ({_smoothing(exp, window)})")
-    first.set_title(f"First {zoom} episodes ({_smoothing(exp, 1)}, 95% CI)")
+    first.set_title(f"First {zoom} episodes ({_smoothing(exp, 1)}, 95% CI{cut})")
     for ax in (whole, first):
         ax.set_xlabel("episode")
         ax.set_ylabel("mean return per episode")
@@ -286,12 +321,17 @@ def sigma_sweep(
     df = _of(summary, experiment).sort_values("sigma")
     groups = config_labels(df, [k for k in keys if k != "sigma"])
     fig, (ret, succ) = _figure(ncols=2, size=(11.0, 4.4))
-    panels = ((ret, "mean_return", "std_return", 1.0), (succ, "success_rate", "std_success", 100.0))
+    panels = (
+        (ret, "mean_return", "std_return", 1.0, (-np.inf, np.inf)),
+        (succ, "success_rate", "std_success", 100.0, (0.0, 100.0)),  # a rate stays in [0, 100]
+    )
     for k, (label, g) in enumerate(df.groupby(groups, sort=True)):
         name = "mean ± 1 SD across runs" + ("" if label == "all" else f" ({label})")
-        for ax, mean, std, scale in panels:
+        for ax, mean, std, scale, (floor, ceiling) in panels:
             style = {"color": OKABE_ITO[k % len(OKABE_ITO)], "marker": "o", "capsize": 3}
-            ax.errorbar(g["sigma"], scale * g[mean], yerr=scale * g[std], label=name, **style)
+            y, sd = scale * g[mean].to_numpy(float), scale * g[std].fillna(0).to_numpy(float)
+            yerr = [y - np.maximum(y - sd, floor), np.minimum(y + sd, ceiling) - y]
+            ax.errorbar(g["sigma"], y, yerr=yerr, label=name, **style)
     ret.set_ylabel("mean return per episode")
     succ.set_ylabel("success rate (%)")
     for ax, what in ((ret, "Mean return"), (succ, "Success rate")):

@@ -53,9 +53,12 @@ def _figure_plan(spec: ExperimentSpec, baseline: str | None) -> list[tuple[str, 
     rewards = spec.reward_parameters() if spec.uses_scores else None
     profiles = {k: rewards[k] for k in LEGEND_PARAMETERS} if rewards else None
     if spec.teachers is not None and spec.teachers.n_teachers >= 2:
-        plan.append(
-            ("selection", lambda p, c, s, r: fig.selection_distribution(r, p, name, profiles))
-        )
+        names = spec.teachers.names
+
+        def selection(p, c, s, r):
+            return fig.selection_distribution(r, p, name, profiles, names=names)
+
+        plan.append(("selection", selection))
     if _grid(spec, "rho") >= 2 and _grid(spec, "omega") >= 2:
         plan.append(("heatmap", lambda p, c, s, r: fig.heatmap(s, p, name)))
         if spec.drifts:
