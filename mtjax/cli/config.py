@@ -28,12 +28,28 @@ from mtjax.engine.validate import (
     check_axes,
     check_counts,
     check_run_params,
+    check_shard,
     check_teachers,
 )
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 SCHEMA = "schema"
 COMPOSITE_KEYS = ("exp", "parts", "experiment")  # a composite's own, not passed on to its parts
+# Columns of summary.csv a sweep may optimise (report.objective), besides share_T<i>/advised_T<i>.
+OBJECTIVES = (
+    "mean_return",
+    "std_return",
+    "success_rate",
+    "std_success",
+    "mean_length",
+    "recovery_episodes",
+    "advised_share",
+    "selection_diversity",
+    "steps",
+    "advised",
+    "n_runs",
+)
+OBJECTIVE_OVER = ("best", "mean")
 
 
 @dataclass
@@ -112,12 +128,16 @@ class RunsConf:
     checkpoint: bool = True
     fresh: bool = False
     compile_cache: str | None = "~/.cache/mtjax/xla"
+    shards: int = 1
+    shard: int = 0
 
 
 @dataclass
 class ReportConf:
     figures: bool = True
     audit: bool = False
+    objective: str = "mean_return"
+    objective_over: str = "best"
 
 
 @dataclass
@@ -159,6 +179,8 @@ class ExperimentSpec:
       chunk: episodes per compiled call (None: all).
       block: runs per compiled call (None: all).
       checkpoint: save progress after every chunk and resume from it.
+      shards: the grid's blocks are split into this many disjoint shares (1: all in one job).
+      shard: which share this job runs, in ``[0, shards)``.
       overrides: the Hydra overrides this experiment was composed with.
       config: its resolved config as plain containers.
     """
@@ -175,8 +197,14 @@ class ExperimentSpec:
     chunk: int | None
     block: int | None
     checkpoint: bool
+    shards: int = 1
+    shard: int = 0
     overrides: tuple[str, ...] = ()
     config: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def sharded(self) -> bool:
+        return self.shards > 1
 
     @property
     def drifts(self) -> bool:
@@ -220,6 +248,7 @@ def build_experiments(cfg: DictConfig, overrides: tuple[str, ...] = ()) -> list[
     Raises:
       ConfigError: if a value is outside what is allowed.
     """
+    check_report(cfg.report)
     if not cfg.parts:
         return [_experiment(cfg, tuple(overrides))]
     return [_experiment(part, ov) for part, ov in compose_parts(cfg, tuple(overrides))]
@@ -259,6 +288,23 @@ def compose_parts(
                 raise ConfigError(f"parts[{i}]", exp, "an experiment without parts of its own")
             out.append((part, ov))
     return out
+
+
+def check_report(report: DictConfig) -> None:
+    """``report.objective`` names a numeric column of summary.csv; ``objective_over`` is known.
+
+    Raises:
+      ConfigError: naming the key, the value and what is allowed.
+    """
+    name = str(report.objective)
+    per_teacher = any(
+        name.startswith(p) and name[len(p) :].isdigit() for p in ("share_T", "advised_T")
+    )
+    if name not in OBJECTIVES and not per_teacher:
+        allowed = f"a numeric column of summary.csv: one of {list(OBJECTIVES)}, share_T<i>"
+        raise ConfigError("report.objective", name, allowed + " or advised_T<i>")
+    if report.objective_over not in OBJECTIVE_OVER:
+        raise ConfigError("report.objective_over", report.objective_over, "best or mean")
 
 
 def _part(part: Any, i: int) -> tuple[str, str, tuple[str, ...]]:
@@ -322,6 +368,7 @@ def _experiment(cfg: DictConfig, overrides: tuple[str, ...]) -> ExperimentSpec:
     check_axes(axes)
     counts = {"runs.seeds": runs.seeds, "teachers.episodes": t.episodes}
     check_counts(**counts, **{"runs.chunk": runs.chunk, "runs.block": runs.block})
+    check_shard(runs.shards, runs.shard)
     return ExperimentSpec(
         name=cfg.experiment,
         base=base,
@@ -335,6 +382,8 @@ def _experiment(cfg: DictConfig, overrides: tuple[str, ...]) -> ExperimentSpec:
         chunk=runs.chunk,
         block=runs.block,
         checkpoint=runs.checkpoint,
+        shards=runs.shards,
+        shard=runs.shard,
         overrides=overrides,
         config=OmegaConf.to_container(cfg, resolve=True),
     )

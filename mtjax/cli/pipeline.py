@@ -4,6 +4,12 @@ Nothing here sees Hydra: the entry point turns the config into :class:`Experimen
 (:func:`mtjax.cli.config.build_experiments`) and calls :func:`run_study`. Every output file is
 written atomically (:mod:`mtjax.engine.io`), and only after every experiment has run and passed
 the finiteness check, so a failed study leaves no partial result set behind.
+
+A study with ``runs.shards=N runs.shard=i`` runs the i-th share of every experiment's blocks
+(:func:`mtjax.engine.study.run_shard`) and writes only what is whole for a share of the runs:
+``episodes.parquet``, ``runs.csv``, ``shard.json`` (which blocks of which grid), ``config.yaml``
+and ``meta.json``. :func:`write_outputs` then writes the study's ordinary outputs from the
+merged shares (``python -m mtjax.collect``, :mod:`mtjax.cli.collect`).
 """
 
 from __future__ import annotations
@@ -12,7 +18,7 @@ import dataclasses
 import logging
 import platform
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -26,11 +32,12 @@ from mtjax.cli import report
 from mtjax.cli.config import ExperimentSpec
 from mtjax.engine import io
 from mtjax.engine.execute import experiment_keys
-from mtjax.engine.study import run_grid
+from mtjax.engine.study import Shard, run_grid, run_shard
 from mtjax.engine.training import train_shared
-from mtjax.engine.validate import check_finite
+from mtjax.engine.validate import ConfigError, check_finite
 
 log = logging.getLogger(__name__)
+SHARD_FILE = "shard.json"
 
 COMPILE_EVENTS = (
     "/jax/core/compile/jaxpr_trace_duration",
@@ -77,9 +84,11 @@ def run_experiment(spec: ExperimentSpec, outdir: Path) -> tuple[pd.DataFrame, di
       outdir: the study's output directory (checkpoints go to ``outdir/checkpoint/<name>``).
 
     Returns:
-      The per-episode frame (``GridResult.to_dataframe`` with the spec's constants) and the
-      wall times in seconds: ``teacher_training_s`` (shared teachers only; per-run teachers
-      train inside the run), ``compile_run_s`` and its part ``compile_s`` spent compiling.
+      The per-episode frame (``GridResult.to_dataframe`` with the spec's constants; of the
+      share's runs only, in run order, for a sharded spec) and the wall times in seconds:
+      ``teacher_training_s`` (shared teachers only; per-run teachers train inside the run),
+      ``compile_run_s`` and its part ``compile_s`` spent compiling; a sharded spec adds
+      ``shard``: its :func:`shard_record`.
 
     Raises:
       mtjax.engine.validate.NumericalError: if a run's Q-table or teacher scores went non-finite.
@@ -100,25 +109,45 @@ def run_experiment(spec: ExperimentSpec, outdir: Path) -> tuple[pd.DataFrame, di
         spec.base.n_episodes,
     )
     checkpoint = outdir / "checkpoint" / spec.name if spec.checkpoint else None
+    grid = {
+        "seeds": spec.seeds,
+        "seed": spec.seed,
+        "teachers": teachers,
+        "teacher_episodes": spec.teacher_episodes,
+        "per_run_teachers": spec.per_run_teachers,
+        "chunk": spec.chunk,
+        "block": spec.block,
+        "progress": None,
+        "checkpoint": checkpoint,
+    }
     start = time.perf_counter()
     with compile_clock() as compiling:
-        result = run_grid(
-            spec.base,
-            spec.axes,
-            seeds=spec.seeds,
-            seed=spec.seed,
-            teachers=teachers,
-            teacher_episodes=spec.teacher_episodes,
-            per_run_teachers=spec.per_run_teachers,
-            chunk=spec.chunk,
-            block=spec.block,
-            progress=None,
-            checkpoint=checkpoint,
-        )
+        if spec.sharded:
+            result = run_shard(spec.base, spec.axes, shard=Shard(spec.shard, spec.shards), **grid)
+        else:
+            result = run_grid(spec.base, spec.axes, **grid)
     times["compile_run_s"] = time.perf_counter() - start
     times["compile_s"] = sum(compiling)
-    check_finite(result.finite, result.configs, spec.name)
+    if spec.sharded:
+        finite = np.ones(len(result.configs) * spec.seeds, bool)
+        finite[result.runs] = result.finite
+        check_finite(finite.reshape(-1, spec.seeds), result.configs, spec.name)
+        times["shard"] = shard_record(spec, result)
+    else:
+        check_finite(result.finite, result.configs, spec.name)
     return result.to_dataframe(**spec.constants), times
+
+
+def shard_record(spec: ExperimentSpec, result) -> dict:
+    """What ``shard.json`` says of one experiment's share: enough to merge and check it."""
+    return {
+        "fingerprint": result.fingerprint,
+        "blocks": list(result.blocks),
+        "n_blocks": result.n_blocks,
+        "block": result.block,
+        "n_runs": len(result.configs) * spec.seeds,
+        "n_episodes": spec.base.n_episodes,
+    }
 
 
 def concat_episodes(frames: list[pd.DataFrame]) -> pd.DataFrame:
@@ -174,7 +203,8 @@ def run_study(
     """Runs every experiment, then writes the study's outputs into ``outdir``.
 
     Files: ``episodes.parquet``, ``runs.csv``, ``summary.csv``, ``stats.json``, ``figures/*.png``,
-    ``report.md``, ``config.yaml`` and ``meta.json`` (versions, devices, wall times per phase).
+    ``report.md``, ``config.yaml`` and ``meta.json`` (versions, devices, wall times per phase);
+    a share of a sharded study writes :func:`write_shard`'s files instead.
 
     Args:
       specs: the experiments, in the order they run.
@@ -185,7 +215,7 @@ def run_study(
       audit: append ``mtjax.audit.report.audit_markdown`` to the report.
 
     Returns:
-      The :class:`Study`.
+      The :class:`Study` (with an empty ``summary`` and ``stats`` for a share).
     """
     outdir = Path(outdir)
     specs = tuple(specs)
@@ -201,29 +231,115 @@ def run_study(
             "overrides": list(spec.overrides),
             "config": spec.config,
         }
-    start = time.perf_counter()
     episodes = concat_episodes(frames)
+    if any(s.sharded for s in specs):
+        return write_shard(outdir, name, specs, episodes, experiments, config_yaml, started)
+    return write_outputs(
+        outdir,
+        name,
+        specs,
+        episodes,
+        experiments,
+        config_yaml=config_yaml,
+        figures=figures,
+        audit=audit,
+        started=started,
+    )
+
+
+def _meta(name: str, experiments: dict, **extra) -> dict:
+    return {
+        "study": name,
+        "experiments": experiments,
+        "environment": _environment(),
+        **extra,
+        "wall_s": {
+            "teacher_training": sum(e.get("teacher_training_s", 0.0) for e in experiments.values()),
+            "compile_run": sum(e["compile_run_s"] for e in experiments.values()),
+        },
+    }
+
+
+def write_shard(
+    outdir: Path,
+    name: str,
+    specs: tuple[ExperimentSpec, ...],
+    episodes: pd.DataFrame,
+    experiments: dict,
+    config_yaml: str,
+    started: float,
+) -> Study:
+    """Writes one share's files: its episodes and runs, ``shard.json``, config and meta.
+
+    ``shard.json`` holds ``shard``, ``shards`` and per experiment its :func:`shard_record`;
+    ``meta.json``, written last, marks the share finished.
+    """
+    runs = run_table(episodes, no_drift=[s.name for s in specs if not s.drifts])
+    shard = {
+        "shard": specs[0].shard,
+        "shards": specs[0].shards,
+        "experiments": {n: e.pop("shard") for n, e in experiments.items()},
+    }
+    files = [
+        io.write_parquet(outdir / "episodes.parquet", episodes),
+        io.write_csv(outdir / "runs.csv", runs),
+        io.write_json(outdir / SHARD_FILE, shard),
+        io.write_text(outdir / "config.yaml", config_yaml),
+    ]
+    meta = _meta(name, experiments, shard={k: shard[k] for k in ("shard", "shards")})
+    meta["wall_s"]["total"] = time.perf_counter() - started
+    files.append(io.write_json(outdir / "meta.json", meta))
+    return Study(name, outdir, specs, runs, pd.DataFrame(), {}, meta, tuple(files))
+
+
+def write_outputs(
+    outdir: str | Path,
+    name: str,
+    specs: tuple[ExperimentSpec, ...],
+    episodes: pd.DataFrame,
+    experiments: dict,
+    *,
+    config_yaml: str = "",
+    figures: bool = True,
+    audit: bool = False,
+    started: float | None = None,
+    write_episodes: Callable[[Path, pd.DataFrame], Path] = io.write_parquet,
+    extra_meta: dict | None = None,
+) -> Study:
+    """Writes a study's outputs from its episodes: tables, statistics, figures, report, meta.
+
+    Args:
+      outdir: where the files go.
+      name: the study's name.
+      specs: its experiments.
+      episodes: every episode of every experiment, in run order (:func:`concat_episodes`).
+      experiments: per experiment its wall times, sizes, overrides and config (``meta.json``).
+      config_yaml: written as ``config.yaml``.
+      figures: draw the figures whose data exists.
+      audit: append the audit to the report.
+      started: ``time.perf_counter()`` when the study started (the total wall time).
+      write_episodes: writes ``episodes.parquet`` (a file here; a dataset for merged shares).
+      extra_meta: more entries of ``meta.json``.
+
+    Returns:
+      The :class:`Study`.
+    """
+    outdir = Path(outdir)
+    started = time.perf_counter() if started is None else started
+    start = time.perf_counter()
     runs = run_table(episodes, no_drift=[s.name for s in specs if not s.drifts])
     summary = summary_table(runs)
     stats = study_statistics(specs, runs)
     files = [
-        io.write_parquet(outdir / "episodes.parquet", episodes),
+        write_episodes(outdir / "episodes.parquet", episodes),
         io.write_csv(outdir / "runs.csv", runs),
         io.write_csv(outdir / "summary.csv", summary),
         io.write_json(outdir / "stats.json", stats),
         io.write_text(outdir / "config.yaml", config_yaml),
     ]
     pictures = report.draw_figures(outdir, specs, episodes, runs, summary) if figures else []
-    meta = {
-        "study": name,
-        "experiments": experiments,
-        "environment": _environment(),
-        "wall_s": {
-            "teacher_training": sum(e.get("teacher_training_s", 0.0) for e in experiments.values()),
-            "compile_run": sum(e["compile_run_s"] for e in experiments.values()),
-            "analysis": time.perf_counter() - start,
-        },
-    }
+    meta = _meta(name, experiments, **(extra_meta or {}))
+    meta["wall_s"]["analysis"] = time.perf_counter() - start
     text = report.build_report(
         report.ReportInputs(name, outdir, specs, runs, summary, stats, meta, tuple(pictures)),
         audit=audit,
@@ -233,3 +349,27 @@ def run_study(
     meta["wall_s"]["total"] = time.perf_counter() - started
     files.append(io.write_json(outdir / "meta.json", meta))
     return Study(name, outdir, specs, runs, summary, stats, meta, tuple(files))
+
+
+def objective(summary: pd.DataFrame, column: str = "mean_return", over: str = "best") -> float:
+    """The value an optimiser sweep maximises or minimises (``report.objective``).
+
+    Args:
+      summary: the study's summary table (every experiment's configurations).
+      column: a numeric column of it.
+      over: ``best``: its value in the configuration of highest mean return (the one
+        ``summary_text`` and the report call best); ``mean``: its mean over configurations.
+
+    Returns:
+      A float (NaN where the column is NaN, e.g. recovery without drift).
+
+    Raises:
+      ConfigError: if the summary has no such column.
+    """
+    if column not in summary:
+        have = [c for c in summary.columns if summary[c].dtype.kind in "iuf"]
+        raise ConfigError("report.objective", column, f"a column of summary.csv: {have}")
+    values = summary[column].astype(float)
+    if over == "mean":
+        return float(values.mean())
+    return float(values.loc[summary["mean_return"].idxmax()])

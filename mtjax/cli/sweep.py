@@ -4,7 +4,10 @@ Hydra composes the config from ``conf/``; :func:`run` turns it into experiments 
 (:func:`mtjax.cli.config.build_experiments`), runs them (:func:`mtjax.cli.pipeline.run_study`)
 and prints a short summary. Outputs land in Hydra's run directory (``hydra.run.dir``). ``-m``
 sweeps what changes the compiled program, e.g. ``-m +exp=drift env.drift_interval=5,10,20``;
-lists of numbers (``advice.rho=[0.2,0.6]``) stay inside one vmapped program.
+lists of numbers (``advice.rho=[0.2,0.6]``) stay inside one vmapped program. A job returns
+``report.objective`` (:func:`mtjax.cli.pipeline.objective`), the value an optimiser sweeper such
+as ``hydra/sweeper=optuna`` works on; when a multirun ends, ``mtjax.cli.callbacks`` collects
+its jobs (``sweep_summary.csv``, ``sweep_report.md``, merged shards).
 """
 
 from __future__ import annotations
@@ -15,12 +18,13 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from mtjax.analysis.tables import config_labels
 from mtjax.cli import rundir
 from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
-from mtjax.cli.pipeline import Study, run_study
+from mtjax.cli.pipeline import Study, objective, run_study
 from mtjax.engine.compile_cache import use_compile_cache
 from mtjax.engine.devices import use_cpu_cores
 from mtjax.engine.validate import ConfigError, NumericalError
@@ -55,6 +59,13 @@ def run(cfg: DictConfig, outdir: str | Path, overrides: Sequence[str] = ()) -> S
 
 def summary_text(study: Study) -> str:
     """The closing summary: per experiment its size and best configuration, then the outputs."""
+    if "shard" in study.meta:
+        share = study.meta["shard"]
+        runs = len(study.runs)
+        return (
+            f"shard {share['shard']} of {share['shards']}: {runs} runs; merge the shards with "
+            f"python -m mtjax.collect <sweep dir>\noutputs: {study.outdir}"
+        )
     rows = []
     for s in study.specs:
         exp = study.summary[study.summary["experiment"] == s.name].reset_index(drop=True)
@@ -79,8 +90,12 @@ register_schema()
 
 
 @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
-def main(cfg: DictConfig) -> None:
-    """The Hydra entry point: one job of a run or multirun."""
+def main(cfg: DictConfig) -> float | None:
+    """The Hydra entry point: one job of a run or multirun.
+
+    Returns:
+      ``report.objective`` of the study (None for one shard of a grid), for optimiser sweeps.
+    """
     use_cpu_cores()
     use_compile_cache(cfg.runs.compile_cache)
     hc = HydraConfig.get()
@@ -90,8 +105,13 @@ def main(cfg: DictConfig) -> None:
         if cfg.debug:
             raise
         print(f"mtjax: error: {err}", file=sys.stderr)  # no traceback (debug=true shows it)
+        if hc.mode == RunMode.MULTIRUN:
+            raise  # Hydra records the job as failed and goes on with the others
         sys.exit(2)
     print(summary_text(study))
+    if study.summary.empty:
+        return None
+    return objective(study.summary, cfg.report.objective, cfg.report.objective_over)
 
 
 if __name__ == "__main__":

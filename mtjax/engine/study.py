@@ -1,7 +1,13 @@
-"""``run_grid``: every configuration × seed of a study in one compiled, vmapped program."""
+"""``run_grid``: every configuration × seed of a study in one compiled, vmapped program.
+
+``run_shard`` runs one of N disjoint shares of the same grid's blocks (one job of a Slurm array,
+say): the same runs, bit for bit, as ``run_grid`` would run, since a run's key depends on its
+configuration and seed index alone.
+"""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import NamedTuple
@@ -11,6 +17,7 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
+from mtjax.core.errors import ConfigError
 from mtjax.core.teachers import TeacherProfiles, Teachers
 from mtjax.core.types import PRNGKey
 from mtjax.engine.checkpoint import Checkpoint, fingerprint
@@ -23,10 +30,16 @@ from mtjax.engine.execute import (
     run_mesh,
 )
 from mtjax.engine.grid import product, run_keys, stack
-from mtjax.engine.results import GridResult, named_metrics
+from mtjax.engine.results import GridResult, episode_frame, named_metrics
 from mtjax.engine.rollout import RunParams
 from mtjax.engine.training import train_per_run, train_shared
-from mtjax.engine.validate import check_axes, check_counts, check_run_params, check_teachers
+from mtjax.engine.validate import (
+    check_axes,
+    check_counts,
+    check_run_params,
+    check_shard,
+    check_teachers,
+)
 
 
 def run_grid(
@@ -82,6 +95,110 @@ def run_grid(
     blocks: list[Block] = []
     execute(grid, blocks.append, devices=devices, progress=progress, store=store, on_chunk=on_chunk)
     return _result(grid.configs, seeds, blocks, _names(teachers))
+
+
+class Shard(NamedTuple):
+    """The ``index``-th of ``count`` disjoint shares of a grid: blocks ``b % count == index``.
+
+    Dealing blocks round-robin rather than in contiguous ranges balances the shares, since a
+    configuration-major grid puts its slow configurations (low ρ, ω) together.
+    """
+
+    index: int
+    count: int
+
+    def owns(self, block: int) -> bool:
+        return block % self.count == self.index
+
+    def blocks(self, n_blocks: int) -> list[int]:
+        """The blocks of a grid of ``n_blocks`` blocks that this share runs."""
+        return [b for b in range(n_blocks) if self.owns(b)]
+
+
+class ShardResult(NamedTuple):
+    """Per-episode metrics of the runs of one :class:`Shard`, in run order."""
+
+    configs: pd.DataFrame  # one row per configuration of the whole grid
+    runs: np.ndarray  # (r,) int: each run's index in the grid (configuration-major)
+    metrics: dict[str, np.ndarray]  # named_metrics arrays, leading (r, n_episodes) axes
+    finite: np.ndarray  # (r,) bool: whether each run's values stayed finite
+    seeds: int  # runs per configuration
+    blocks: tuple[int, ...]  # the grid's blocks this share ran
+    n_blocks: int  # blocks of the whole grid
+    block: int  # runs per block
+    fingerprint: str  # the grid's checkpoint fingerprint: equal for every share of one grid
+
+    def to_dataframe(self, **constants) -> pd.DataFrame:
+        """The rows ``GridResult.to_dataframe`` has for these runs, in the same order."""
+        runs = self.runs
+        return episode_frame(
+            self.configs, runs // self.seeds, runs % self.seeds, self.metrics, **constants
+        )
+
+
+def run_shard(
+    base: RunParams,
+    axes: Mapping[str, Sequence[float]] | None = None,
+    *,
+    shard: Shard,
+    seeds: int = 50,
+    seed: int = 0,
+    teachers: TeacherProfiles | Teachers | None = None,
+    teacher_episodes: int = 1000,
+    per_run_teachers: bool = False,
+    chunk: int | None = None,
+    block: int | None = None,
+    devices: Sequence[jax.Device] | None = None,
+    progress: bool | None = False,
+    checkpoint: str | Path | None = None,
+    fresh: bool = False,
+) -> ShardResult:
+    """Runs the blocks of one :class:`Shard` of the grid :func:`run_grid` would run.
+
+    Args:
+      base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, chunk, devices,
+        progress, checkpoint, fresh: as for :func:`run_grid`.
+      shard: which share of the blocks to run.
+      block: runs per block (default: the runs divided evenly over the shares). Every share
+        of one grid must be given the same value.
+
+    Returns:
+      A :class:`ShardResult`; the shares' runs together are the grid's, bit for bit.
+
+    Raises:
+      ConfigError: if the grid has fewer blocks than shares, or ``shard`` is out of range.
+    """
+    check_shard(shard.count, shard.index)
+    n_runs = math.prod(len(v) for v in (axes or {}).values()) * seeds
+    block = block or -(-n_runs // shard.count)
+    grid = prepare(
+        base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, chunk, block
+    )
+    if grid.n_blocks < shard.count:
+        raise ConfigError(
+            "runs.shards",
+            shard.count,
+            f"at most the grid's {grid.n_blocks} blocks ({n_runs} runs in blocks of "
+            f"{grid.block}); lower runs.block",
+        )
+    store = None
+    if checkpoint is not None:
+        store = Checkpoint(checkpoint, grid.fingerprint, fresh=fresh)
+    blocks: list[Block] = []
+    skip = lambda b: not shard.owns(b)  # noqa: E731
+    execute(grid, blocks.append, devices=devices, progress=progress, store=store, skip=skip)
+    metrics = jax.tree.map(lambda *xs: np.concatenate(xs), *(b.metrics for b in blocks))
+    return ShardResult(
+        configs=grid.configs,
+        runs=np.concatenate([np.arange(b.runs.start, b.runs.stop) for b in blocks]),
+        metrics=named_metrics(metrics),
+        finite=np.concatenate([b.finite for b in blocks]),
+        seeds=seeds,
+        blocks=tuple(b.index for b in blocks),
+        n_blocks=grid.n_blocks,
+        block=grid.block,
+        fingerprint=grid.fingerprint,
+    )
 
 
 class Prepared(NamedTuple):

@@ -151,6 +151,17 @@ def check_counts(**counts: int | None) -> None:
             POSITIVE_INT.check(key, value)
 
 
+def check_shard(shards: int, shard: int) -> None:
+    """``runs.shards`` is a whole number >= 1 and ``runs.shard`` one of ``0 … shards - 1``."""
+    check_counts(**{"runs.shards": shards})
+    if (
+        isinstance(shard, bool)
+        or not isinstance(shard, (int, np.integer))
+        or not 0 <= shard < shards
+    ):
+        raise ConfigError("runs.shard", shard, f"a whole number in [0, {shards}) (runs.shards)")
+
+
 def check_finite(finite: np.ndarray, configs, label: str = "") -> None:
     """Raises :class:`NumericalError` naming every configuration with a non-finite run.
 
