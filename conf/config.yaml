@@ -17,6 +17,8 @@ parts: []           # composite experiments list their sub-experiments here (see
 report:
   figures: true
   audit: false
+  objective: mean_return  # what a job returns to an optimiser sweeper: a summary.csv column ...
+  objective_over: best    # ... in the best configuration (highest mean return), or its mean
 
 hydra:
   run:
@@ -24,6 +26,9 @@ hydra:
   sweep:
     dir: multirun/${experiment}/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
+  callbacks:
+    collect:  # when a multirun ends: sweep_summary.csv, figures/sweep_*.png, sweep_report.md
+      _target_: mtjax.cli.callbacks.CollectSweep
   job_logging:
     loggers:
       jax: {level: WARNING}  # hides JAX's "Unable to initialize backend 'tpu'" notice

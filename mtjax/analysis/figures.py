@@ -16,6 +16,7 @@ import pandas as pd
 from matplotlib import patheffects
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from scipy import stats as sps
 
 from mtjax.analysis.tables import DEFAULT_KEYS, config_labels, moving_average, teacher_columns
 
@@ -338,6 +339,113 @@ def sigma_sweep(
         ax.set_xlabel("goal-perception noise σ (grid cells)")
         ax.set_title(f"{what} vs σ, {experiment} experiment")
         ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+MAX_SWEEP_LINES = 6
+GRID_AXES = ("rho", "omega", "sigma")  # the configuration keys one job's program sweeps
+
+
+def _ci_half(std: pd.Series, n: pd.Series) -> np.ndarray:
+    """Half-width of the 95% t-interval of a mean over ``n`` runs (NaN below two runs)."""
+    n = n.to_numpy(float)
+    half = sps.t.ppf(0.975, np.maximum(n - 1, 1)) / np.sqrt(n) * std.to_numpy(float)
+    return np.where(n > 1, half, np.nan)
+
+
+def _sweep_lines(rows: pd.DataFrame, others: Sequence[str]) -> tuple[pd.Series, bool]:
+    """The line each row belongs to, and whether to join its points.
+
+    In a grid of jobs a line is a configuration at fixed values of the other swept keys, and
+    its points are joined. Where that leaves every line one point (an optimiser's trials, each
+    with its own values), a line is a configuration alone, drawn as unjoined points: joining
+    them would suggest a curve where the other keys change too.
+    """
+    labels = config_labels(rows, GRID_AXES)  # what varies inside a job
+    if "experiment" in rows and rows["experiment"].nunique() > 1:
+        labels = rows["experiment"].astype(str) + ": " + labels
+    if not others:
+        return labels, True
+    detailed = labels.str.cat([f"{k}=" + rows[k].astype(str) for k in others], sep=", ")
+    if detailed.value_counts().max() > 1:
+        return detailed, True
+    return labels, False
+
+
+def _keep_lines(rows: pd.DataFrame, lines: pd.Series) -> dict[str, str]:
+    """Line -> legend label: every line when few, else the best, a medium and the worst."""
+    names = list(dict.fromkeys(lines))
+    if len(names) <= MAX_SWEEP_LINES:
+        return {n: n for n in names}
+    score = rows.groupby(lines)["mean_return"].mean().sort_values()
+    worst, best = score.index[0], score.index[-1]
+    medium = (score.iloc[1:-1] - score.median()).abs().idxmin()
+    return {best: f"best ({best})", medium: f"medium ({medium})", worst: f"worst ({worst})"}
+
+
+def sweep_curves(summary: pd.DataFrame, path: str | Path, key: str) -> Path:
+    """Mean return and success rate against one swept key of a multirun, 95% CI over runs.
+
+    One line per configuration (and per value of the other swept keys, in a grid of jobs), or
+    the best, a medium and the worst of them when there are more than six; an optimiser's
+    trials, where every job has its own values, are unjoined points with error bars. Numeric
+    keys are drawn on a numeric axis, others as categories in order of appearance.
+
+    Args:
+        summary: ``sweep_summary.csv`` (``summary.csv`` rows with a column per override).
+        path: PNG to write.
+        key: The swept override key (a column of ``summary``).
+
+    Returns:
+        The path written.
+    """
+    rows = summary[summary[key].notna()].reset_index(drop=True)
+    numeric = pd.api.types.is_numeric_dtype(rows[key])
+    values = list(dict.fromkeys(rows[key]))
+    x = rows[key].astype(float) if numeric else rows[key].map({v: i for i, v in enumerate(values)})
+    overrides = [c for c in summary.columns[: summary.columns.get_loc("experiment")]]
+    others = [k for k in overrides if k not in ("job", key) and rows[k].nunique() > 1]
+    lines, join = _sweep_lines(rows, others)
+    keep = _keep_lines(rows, lines)
+    fig, (ret, succ) = _figure(ncols=2, size=(11.0, 4.6))
+    panels = (
+        (ret, "mean_return", "std_return", 1.0, (-np.inf, np.inf)),
+        (succ, "success_rate", "std_success", 100.0, (0.0, 100.0)),  # a rate stays in [0, 100]
+    )
+    for k, (line, label) in enumerate(keep.items()):
+        g = rows[lines == line].assign(_x=x[lines == line]).sort_values("_x")
+        colour = OKABE_ITO[k % len(OKABE_ITO)]
+        for ax, mean, std, scale, (lo, hi) in panels:
+            y = scale * g[mean].to_numpy(float)
+            half = scale * _ci_half(g[std], g["n_runs"])
+            low, high = np.clip(y - half, lo, hi), np.clip(y + half, lo, hi)
+            if join and len(g) > 1:
+                ax.plot(g["_x"], y, color=colour, marker="o", lw=1.4, label=label)
+                ax.fill_between(g["_x"], low, high, color=colour, alpha=0.2, lw=0)
+            else:
+                bars = np.nan_to_num(np.stack([y - low, high - y]))
+                style = {"color": colour, "marker": "o", "ls": "none", "capsize": 3, "alpha": 0.8}
+                ax.errorbar(g["_x"], y, yerr=bars, label=label, **style)
+    returns = [rows.loc[lines == line, "mean_return"].to_numpy(float) for line in keep]
+    cut = _keep_lines_in_view(ret, returns)
+    titles = (("Mean return", "mean return per episode"), ("Success rate", "success rate (%)"))
+    for ax, (title, ylabel) in zip((ret, succ), titles, strict=True):
+        ax.set_title(f"{title} against {key}")
+        ax.set_xlabel(key)
+        ax.set_ylabel(ylabel)
+        if not numeric:
+            ax.set_xticks(range(len(values)), [str(v) for v in values])
+        elif len(values) <= 12 and all(float(v).is_integer() for v in values):
+            ax.set_xticks(sorted(float(v) for v in values))  # a grid of whole values
+    fig.legend(
+        *ret.get_legend_handles_labels(),
+        loc="outside lower center",
+        ncols=min(3, len(keep)),
+        fontsize=8,
+    )
+    n_jobs = rows["job"].nunique()
+    bands = f"95% CI over runs{' (intervals cut off)' if cut else ''}"
+    fig.suptitle(f"{n_jobs} jobs of a sweep over {key}: mean over runs, {bands}")
     return _save(fig, path)
 
 
