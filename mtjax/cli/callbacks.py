@@ -21,7 +21,7 @@ from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from mtjax.cli.collect import JOB_FILE, REPORT_FILE, CollectError, collect
+from mtjax.cli.collect import JOB_FILE, REPORT_FILE, CollectError, collect, count_jobs
 from mtjax.engine import io
 
 log = logging.getLogger(__name__)
@@ -66,7 +66,8 @@ class CollectSweep(Callback):
         for problem in done.problems:
             log.error("mtjax: error: %s", problem)
         failed = sum(e.error is not None for e in done.entries)
-        print(f"sweep collected ({len(done.entries)} jobs, {failed} failed): {root / REPORT_FILE}")
+        jobs = count_jobs(done.entries)
+        print(f"sweep collected ({jobs} jobs, {failed} failed): {root / REPORT_FILE}")
 
 
 def _error_text(error: BaseException) -> str:

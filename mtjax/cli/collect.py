@@ -287,6 +287,11 @@ def _entry_order(entry: Entry) -> int:
     return int(entry.label.split(",")[0])
 
 
+def count_jobs(entries: Sequence[Entry]) -> int:
+    """The job directories behind the entries (a merged grid counts each of its shares)."""
+    return sum(len(e.label.split(",")) for e in entries)
+
+
 def sweep_summary(entries: Sequence[Entry]) -> pd.DataFrame:
     """``job``, the override columns, then ``summary.csv``'s, for every entry with results."""
     keys = list(dict.fromkeys(k for e in entries for k in e.overrides))
@@ -331,10 +336,12 @@ def sweep_report(root: Path, entries: Sequence[Entry], summary: pd.DataFrame, fi
             row |= {"status": "**failed**"}
         rows.append(row)
     failed = [e for e in entries if e.error is not None]
+    grids = sum("," in e.label for e in entries)
+    of = f" ({grids} sharded grid{'s' * (grids > 1)})" if grids else ""
     lines = [
         f"# Sweep `{root}`",
         "",
-        f"{len(entries)} jobs, {len(failed)} failed. "
+        f"{count_jobs(entries)} jobs{of}, {len(failed)} failed. "
         f"Every configuration of every job: [{SUMMARY_FILE}]({SUMMARY_FILE}).",
         "",
     ]
@@ -394,7 +401,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     failed = sum(e.error is not None for e in done.entries)
     print(
-        f"collected {len(done.entries)} jobs ({failed} failed) into {Path(args[0])}: "
+        f"collected {count_jobs(done.entries)} jobs ({failed} failed) into {Path(args[0])}: "
         f"{REPORT_FILE}, {SUMMARY_FILE}"
     )
     for problem in done.problems:
