@@ -80,6 +80,7 @@ def test_bad_shard_values_name_their_key(shards, shard, key):
         ("report.objective=share_Tx", "report.objective"),
         ("report.objective_over=median", "report.objective_over"),
         ("runs.shard=3", "runs.shard"),
+        ("runs.shards=2000", "runs.shards"),  # 1,250 runs: fewer blocks than shards
     ],
 )
 def test_bad_new_keys_are_refused_before_anything_runs(override, key):

@@ -23,6 +23,7 @@ from mtjax.core.selection import RULES, selection_params
 from mtjax.core.teachers import DRIFT_GOALS, TeacherProfiles, teacher_profiles
 from mtjax.engine.presets import run_params
 from mtjax.engine.rollout import RunParams
+from mtjax.engine.study import shard_block
 from mtjax.engine.validate import (
     ConfigError,
     check_axes,
@@ -369,6 +370,9 @@ def _experiment(cfg: DictConfig, overrides: tuple[str, ...]) -> ExperimentSpec:
     counts = {"runs.seeds": runs.seeds, "teachers.episodes": t.episodes}
     check_counts(**counts, **{"runs.chunk": runs.chunk, "runs.block": runs.block})
     check_shard(runs.shards, runs.shard)
+    if runs.shards > 1:  # refused here, before the teachers train
+        n_configs = math.prod(len(v) for v in axes.values())
+        shard_block(n_configs * runs.seeds, runs.shards, runs.block)
     return ExperimentSpec(
         name=cfg.experiment,
         base=base,

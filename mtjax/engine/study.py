@@ -136,6 +136,25 @@ class ShardResult(NamedTuple):
         )
 
 
+def shard_block(n_runs: int, shards: int, block: int | None = None) -> int:
+    """Runs per block of a grid of ``n_runs`` runs split into ``shards`` shares.
+
+    Args:
+      n_runs: the grid's runs.
+      shards: the number of shares.
+      block: runs per block as given (None: the runs divided evenly over the shares).
+
+    Raises:
+      ConfigError: if the blocks are fewer than the shares (some share would run nothing).
+    """
+    block = min(block or -(-n_runs // shards), n_runs)
+    n_blocks = -(-n_runs // block)
+    if n_blocks < shards:
+        allowed = f"at most the grid's {n_blocks} blocks ({n_runs} runs in blocks of {block})"
+        raise ConfigError("runs.shards", shards, allowed + "; fewer shards or a smaller runs.block")
+    return block
+
+
 def run_shard(
     base: RunParams,
     axes: Mapping[str, Sequence[float]] | None = None,
@@ -170,17 +189,10 @@ def run_shard(
     """
     check_shard(shard.count, shard.index)
     n_runs = math.prod(len(v) for v in (axes or {}).values()) * seeds
-    block = block or -(-n_runs // shard.count)
+    block = shard_block(n_runs, shard.count, block)
     grid = prepare(
         base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, chunk, block
     )
-    if grid.n_blocks < shard.count:
-        raise ConfigError(
-            "runs.shards",
-            shard.count,
-            f"at most the grid's {grid.n_blocks} blocks ({n_runs} runs in blocks of "
-            f"{grid.block}); lower runs.block",
-        )
     store = None
     if checkpoint is not None:
         store = Checkpoint(checkpoint, grid.fingerprint, fresh=fresh)
