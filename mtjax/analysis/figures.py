@@ -372,15 +372,17 @@ def _sweep_lines(rows: pd.DataFrame, others: Sequence[str]) -> tuple[pd.Series, 
     return labels, False
 
 
-def _keep_lines(rows: pd.DataFrame, lines: pd.Series) -> dict[str, str]:
-    """Line -> legend label: every line when few, else the best, a medium and the worst."""
+def _keep_lines(rows: pd.DataFrame, lines: pd.Series) -> dict[str, tuple[str, str]]:
+    """Line -> (legend label, colour): every line when few, else the best, a medium and the
+    worst by mean return over the sweep, in the trajectories figure's role colours."""
     names = list(dict.fromkeys(lines))
     if len(names) <= MAX_SWEEP_LINES:
-        return {n: n for n in names}
+        return {n: (n, OKABE_ITO[k % len(OKABE_ITO)]) for k, n in enumerate(names)}
     score = rows.groupby(lines)["mean_return"].mean().sort_values()
     worst, best = score.index[0], score.index[-1]
     medium = (score.iloc[1:-1] - score.median()).abs().idxmin()
-    return {best: f"best ({best})", medium: f"medium ({medium})", worst: f"worst ({worst})"}
+    roles = {"best": best, "medium": medium, "worst": worst}
+    return {line: (f"{role} ({line})", ROLE_COLOURS[role]) for role, line in roles.items()}
 
 
 def sweep_curves(summary: pd.DataFrame, path: str | Path, key: str) -> Path:
@@ -412,9 +414,8 @@ def sweep_curves(summary: pd.DataFrame, path: str | Path, key: str) -> Path:
         (ret, "mean_return", "std_return", 1.0, (-np.inf, np.inf)),
         (succ, "success_rate", "std_success", 100.0, (0.0, 100.0)),  # a rate stays in [0, 100]
     )
-    for k, (line, label) in enumerate(keep.items()):
+    for line, (label, colour) in keep.items():
         g = rows[lines == line].assign(_x=x[lines == line]).sort_values("_x")
-        colour = OKABE_ITO[k % len(OKABE_ITO)]
         for ax, mean, std, scale, (lo, hi) in panels:
             y = scale * g[mean].to_numpy(float)
             half = scale * _ci_half(g[std], g["n_runs"])
@@ -435,6 +436,7 @@ def sweep_curves(summary: pd.DataFrame, path: str | Path, key: str) -> Path:
         ax.set_ylabel(ylabel)
         if not numeric:
             ax.set_xticks(range(len(values)), [str(v) for v in values])
+            ax.set_xlim(-0.5, len(values) - 0.5)
         elif len(values) <= 12 and all(float(v).is_integer() for v in values):
             ax.set_xticks(sorted(float(v) for v in values))  # a grid of whole values
     fig.legend(

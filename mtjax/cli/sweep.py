@@ -63,8 +63,9 @@ def summary_text(study: Study) -> str:
         share = study.meta["shard"]
         runs = len(study.runs)
         return (
-            f"shard {share['shard']} of {share['shards']}: {runs} runs; merge the shards with "
-            f"python -m mtjax.collect <sweep dir>\noutputs: {study.outdir}"
+            f"shard {share['shard']} of {share['shards']}: {runs} runs (a multirun merges the "
+            f"shards when it ends; by hand: python -m mtjax.collect <sweep dir>)\n"
+            f"outputs: {study.outdir}"
         )
     rows = []
     for s in study.specs:
