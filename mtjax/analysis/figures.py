@@ -132,14 +132,15 @@ def selection_distribution(
 ) -> Path:
     """Bar chart of each teacher's selection share (% of advised steps) in one experiment.
 
-    Each bar is labelled under the axis with the teacher's name (``names``, e.g. ``T0 goal
-    (0, 0)``) and its reward parameters, so no legend covers the bars or their labels.
+    The bars are labelled on the axis with the teachers' names (``names``, e.g. ``T0 goal
+    (0, 0)``); reward parameters, when given, go in a legend below the axes, so nothing covers
+    the bars or their percentages.
 
     Args:
         data: Run table or summary table (both carry the ``advised_T*`` totals).
         path: PNG to write.
         experiment: Experiment to show.
-        profiles: Optional reward parameters per teacher, shown under each name.
+        profiles: Optional reward parameters per teacher, shown in the legend.
         names: Display names of the teachers (default: :func:`teacher_names`).
 
     Returns:
@@ -151,17 +152,18 @@ def selection_distribution(
     shares = 100 * counts / total if total > 0 else np.zeros_like(counts)
     names = list(names) if names and len(names) == counts.size else None
     names = names or teacher_names(counts.size, experiment)
-    params = {k: v for k, v in (profiles or {}).items() if len(v) == counts.size}
-    labels = [
-        "\n".join([name.replace(" ", "\n", 1), *(f"{k}={v[i]:g}" for k, v in params.items())])
-        for i, name in enumerate(names)
-    ]
     n_runs = int(df["n_runs"].sum()) if "n_runs" in df else len(df)
     fig, (ax,) = _figure()
     colours = [OKABE_ITO[i % len(OKABE_ITO)] for i in range(counts.size)]
     bars = ax.bar(range(counts.size), shares, color=colours, edgecolor="black", lw=0.6)
     ax.bar_label(bars, labels=[f"{s:.2f}%" for s in shares], padding=2, fontsize=9)
-    ax.set_xticks(range(counts.size), labels, fontsize=8)
+    ax.set_xticks(range(counts.size), names, fontsize=8)
+    params = {k: v for k, v in (profiles or {}).items() if len(v) == counts.size}
+    if params:  # below the axis labels: constrained layout makes room, nothing covers the bars
+        for i, bar in enumerate(bars):
+            bar.set_label(", ".join([names[i], *(f"{k}={v[i]:g}" for k, v in params.items())]))
+        where = {"loc": "upper center", "bbox_to_anchor": (0.5, -0.16), "ncols": 2}
+        ax.legend(fontsize=8, frameon=False, **where)
     ax.set_ylim(0, max(shares.max(), 1.0) * 1.15)
     ax.set_xlabel("teacher")
     ax.set_ylabel("selection share (% of advised steps)")
