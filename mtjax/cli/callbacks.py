@@ -60,8 +60,8 @@ class CollectSweep(Callback):
             return
         try:
             done = collect(root)
-        except CollectError as err:
-            log.error("mtjax: %s", err)
+        except CollectError as err:  # no job ran (the sweep failed before its first job)
+            log.debug("mtjax: nothing to collect: %s", err)
             return
         for problem in done.problems:
             log.error("mtjax: error: %s", problem)
