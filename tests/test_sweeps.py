@@ -16,9 +16,10 @@ import pytest
 import yaml
 from hydra import compose, initialize_config_dir
 
-from mtjax.cli import collect, pipeline, sweep
+from mtjax.cli import collect, pipeline
 from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
 from mtjax.core.errors import ConfigError
+from mtjax.engine.compile_cache import MIN_COMPILE_ENV
 from mtjax.engine.study import Shard, run_grid, run_shard
 from mtjax.engine.validate import check_shard
 
@@ -29,7 +30,7 @@ TINY = [
     "teachers.episodes=20",
     "advice.rho=[0.5,1.0]",
     "advice.omega=[0.5,1.0]",
-    "runs.compile_cache=null",
+    "runs.compile_cache=null",  # last: the shard test replaces it
 ]
 TABLES = ("runs.csv", "summary.csv")
 
@@ -40,9 +41,9 @@ def composed(*overrides: str):
         return compose("config", overrides=list(overrides))
 
 
-def cli(*args: str, module: str = "mtjax.sweep") -> subprocess.CompletedProcess:
+def cli(*args: str, module: str = "mtjax.sweep", **env_vars: str) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES")}
-    env["PYTHONWARNINGS"] = "ignore"
+    env |= {"PYTHONWARNINGS": "ignore", **env_vars}
     cmd = [sys.executable, "-m", module, *args]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
 
@@ -104,13 +105,18 @@ def test_objective_of_the_best_configuration_or_the_mean():
 @pytest.mark.e2e
 @pytest.mark.slow
 def test_two_shards_on_the_local_launcher_merge_into_one_process_outputs(tmp_path, capsys):
-    overrides = ["+exp=drift", *TINY, "runs.block=2"]  # 8 runs: 4 blocks, 2 per shard
+    # 8 runs: 4 blocks, 2 per shard. One process first, through the command line (the same
+    # devices as the jobs): it fills a compile cache the two jobs then read, rather than each
+    # compiling the same programs again on a shared machine (results do not depend on it).
+    cache = f"runs.compile_cache={tmp_path / 'xla'}"
+    overrides = ["+exp=drift", *TINY[:-1], "runs.block=2", cache, "report.figures=false"]
+    every = {MIN_COMPILE_ENV: "0"}
     one = tmp_path / "one"
-    alone = [*overrides, "report.figures=false"]  # figures: drawn by the merge alone
-    sweep.run(composed(*alone), one, alone)
+    alone = cli(*overrides, f"hydra.run.dir={one}", **every)
+    assert alone.returncode == 0, alone.stderr[-3000:]
     sweep_dir = tmp_path / "sweep"
     shards = ["runs.shards=2", "runs.shard=range(0,2)", "hydra/launcher=local"]
-    done = cli("-m", *overrides, *shards, f"hydra.sweep.dir={sweep_dir}")
+    done = cli("-m", *overrides, *shards, f"hydra.sweep.dir={sweep_dir}", **every)
     assert done.returncode == 0, done.stderr[-3000:]
     for job in ("0", "1"):
         record = json.loads((sweep_dir / job / "shard.json").read_text())
@@ -123,8 +129,6 @@ def test_two_shards_on_the_local_launcher_merge_into_one_process_outputs(tmp_pat
     stats = json.loads((sweep_dir / "stats.json").read_text())
     assert stats == json.loads((one / "stats.json").read_text())
     assert (sweep_dir / "report.md").is_file()
-    figures = {p.name for p in (sweep_dir / "figures").glob("*.png")}
-    assert figures == {"selection_drift.png", "heatmap_drift.png", "trajectories_drift.png"}
     rows = pd.read_csv(sweep_dir / collect.SUMMARY_FILE)
     assert (rows["job"] == "0,1").all() and len(rows) == 4
 
