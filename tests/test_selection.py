@@ -10,8 +10,8 @@ import pytest
 from conftest import assert_share
 
 import mtjax
+from mtjax.core.credit import init_scores
 from mtjax.core.env import RewardProfile
-from mtjax.core.selection import init_scores
 
 N_DRAWS = 20_000
 DRIFT_GOALS = jnp.array([(0, 0), (0, 9), (9, 0), (9, 9), (5, 5)], jnp.int32)
@@ -23,7 +23,7 @@ def scores(total, count=None, sq_total=None) -> mtjax.Scores:
     total = jnp.asarray(total, jnp.float32)
     count = jnp.ones_like(total) if count is None else jnp.asarray(count, jnp.float32)
     sq = jnp.zeros_like(total) if sq_total is None else jnp.asarray(sq_total, jnp.float32)
-    return mtjax.Scores(total=total, count=count, sq_total=sq)
+    return mtjax.Scores(total=total, count=count, sq_total=sq, advised=jnp.zeros_like(total))
 
 
 def pick(rule, s: mtjax.Scores, u=0.5, **kw) -> int:

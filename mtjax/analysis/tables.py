@@ -1,9 +1,10 @@
 """Tidy tables from per-episode results: one row per run, per configuration, per episode.
 
 Input is the engine's ``episodes`` frame: one row per run and episode, with the configuration
-keys, ``seed``, ``episode``, ``return``, ``success``, ``length``, ``advised`` and
-``advised_T0`` ... ``advised_T{n-1}``. A run is identified by the keys plus ``seed``. Success
-rates stay fractions in [0, 1] here; figures turn them into percentages.
+keys, ``seed``, ``episode``, ``return``, ``success``, ``length``, ``advised``,
+``advised_T0`` ... ``advised_T{n-1}`` and the counters of :data:`mtjax.engine.metrics.COUNTERS`.
+A run is identified by the keys plus ``seed``. Success rates stay fractions in [0, 1] here;
+figures turn them into percentages.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from collections.abc import Collection, Sequence
 import numpy as np
 import pandas as pd
 from scipy import stats as sps
+
+from mtjax.engine.metrics import COUNTERS, share_column
 
 DEFAULT_KEYS: tuple[str, ...] = ("experiment", "rho", "omega", "sigma", "drift_interval")
 NO_DRIFT: frozenset[str] = frozenset({"bias"})  # experiments with a single fixed goal
@@ -114,13 +117,15 @@ def run_table(
     Returns:
         Keys, ``seed``, ``n_episodes``, ``mean_return``, ``success_rate``, ``mean_length``,
         ``steps``, ``advised``, ``advised_share``, ``advised_T*`` (totals), ``share_T*`` (each
-        teacher's advised steps over the run's advised steps, NaN without advice) and
-        ``recovery_episodes``.
+        teacher's advised steps over the run's advised steps, NaN without advice), the counters
+        and their shares (``wrong_advice_share``), ``budget_spent_episode`` (the episode in
+        which the advice budget ran out, NaN if it never did) and ``recovery_episodes``.
     """
     run_keys = [*present_keys(episodes, keys), "seed"]
     run, order = _runs_in_episode_order(episodes, run_keys)
-    counts = ["advised", *teacher_columns(episodes)]
-    values = ["episode", "return", "success", "length", *counts]
+    counts = ["advised", *teacher_columns(episodes), *counter_columns(episodes)]
+    budget = ["budget_left"] if "budget_left" in episodes.columns else []
+    values = ["episode", "return", "success", "length", *counts, *budget]
     # only the columns aggregated, in run-then-episode order, grouped by one integer run id
     ordered = pd.DataFrame({c: episodes[c].take(order).reset_index(drop=True) for c in values})
     grouped = ordered.groupby(run[order], sort=True)
@@ -136,7 +141,11 @@ def run_table(
     firsts = episodes.iloc[order[starts]]  # a row of every run, runs in key order
     runs.index = pd.MultiIndex.from_frame(firsts[run_keys])
     runs["advised_share"] = runs["advised"] / runs["steps"].where(runs["steps"] > 0)
-    runs = _add_shares(runs)
+    runs = _add_counter_shares(_add_shares(runs))
+    if budget:
+        out = ordered["budget_left"] <= 0
+        spent = ordered["episode"][out].groupby(run[order][out.to_numpy()]).min()
+        runs["budget_spent_episode"] = spent.reindex(range(len(runs))).to_numpy(float)
     runs["recovery_episodes"] = _run_recoveries(
         ordered["success"].to_numpy(bool), firsts, sizes, starts, no_drift
     )
@@ -221,6 +230,20 @@ def _add_shares(frame: pd.DataFrame) -> pd.DataFrame:
     return frame.join(shares)
 
 
+def counter_columns(frame: pd.DataFrame) -> list[str]:
+    """The columns of :data:`mtjax.engine.metrics.COUNTERS` that ``frame`` has."""
+    return [c.name for c in COUNTERS if c.name in frame.columns]
+
+
+def _add_counter_shares(frame: pd.DataFrame) -> pd.DataFrame:
+    """``{name}_share``: each counter's total over its ``share_of`` total (NaN where 0)."""
+    for c in COUNTERS:
+        if c.share_of and c.name in frame.columns:
+            total = frame[c.share_of]
+            frame[share_column(c)] = frame[c.name] / total.where(total > 0)
+    return frame
+
+
 def selection_diversity(shares: np.ndarray) -> float | np.ndarray:
     """Normalised Shannon entropy of teacher shares: 0 one teacher only, 1 uniform.
 
@@ -256,7 +279,7 @@ def summary_table(runs: pd.DataFrame, keys: Sequence[str] = DEFAULT_KEYS) -> pd.
         entropy of those shares) and ``recovery_episodes`` (mean over runs, ignoring NaN).
     """
     grouped = runs.groupby(present_keys(runs, keys), sort=True, dropna=False)
-    counts = ["steps", "advised", *teacher_columns(runs)]
+    counts = ["steps", "advised", *teacher_columns(runs), *counter_columns(runs)]
     summary = grouped.agg(
         n_runs=("seed", "size"),
         mean_return=("mean_return", "mean"),
@@ -267,7 +290,7 @@ def summary_table(runs: pd.DataFrame, keys: Sequence[str] = DEFAULT_KEYS) -> pd.
         recovery_episodes=("recovery_episodes", "mean"),
     ).join(grouped[counts].sum())
     summary["advised_share"] = summary["advised"] / summary["steps"].where(summary["steps"] > 0)
-    summary = _add_shares(summary)
+    summary = _add_counter_shares(_add_shares(summary))
     share_cols = teacher_columns(summary, SHARE_PREFIX)
     summary["selection_diversity"] = [
         selection_diversity(r) for r in summary[share_cols].to_numpy()

@@ -21,6 +21,7 @@ from mtjax.core.advice import advice_params
 from mtjax.core.qlearning import agent_params
 from mtjax.core.selection import RULES, selection_params
 from mtjax.core.teachers import DRIFT_GOALS, TeacherProfiles, teacher_profiles
+from mtjax.engine.metrics import COUNTER_NAMES, COUNTERS, share_column
 from mtjax.engine.presets import run_params
 from mtjax.engine.rollout import RunParams
 from mtjax.engine.study import shard_block
@@ -36,7 +37,8 @@ from mtjax.engine.validate import (
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 SCHEMA = "schema"
 COMPOSITE_KEYS = ("exp", "parts", "experiment")  # a composite's own, not passed on to its parts
-# Columns of summary.csv a sweep may optimise (report.objective), besides share_T<i>/advised_T<i>.
+# Columns of summary.csv a sweep may optimise (report.objective), besides share_T<i>/advised_T<i>
+# and the counters of mtjax.engine.metrics with their shares.
 OBJECTIVES = (
     "mean_return",
     "std_return",
@@ -219,7 +221,7 @@ class ExperimentSpec:
     @property
     def uses_scores(self) -> bool:
         """Whether teachers are chosen by credited reward (so their rewards matter)."""
-        return self.teachers is not None and self.base.selection.rule != "goal"
+        return self.teachers is not None and self.base.selection.rule.name != "goal"
 
     def reward_parameters(self) -> dict[str, list[float]] | None:
         """Each teacher's reward parameters and ε_0, for correlating with selection shares."""
@@ -301,8 +303,9 @@ def check_report(report: DictConfig) -> None:
     per_teacher = any(
         name.startswith(p) and name[len(p) :].isdigit() for p in ("share_T", "advised_T")
     )
-    if name not in OBJECTIVES and not per_teacher:
-        allowed = f"a numeric column of summary.csv: one of {list(OBJECTIVES)}, share_T<i>"
+    known = [*OBJECTIVES, *COUNTER_NAMES, *(share_column(c) for c in COUNTERS if c.share_of)]
+    if name not in known and not per_teacher:
+        allowed = f"a numeric column of summary.csv: one of {known}, share_T<i>"
         raise ConfigError("report.objective", name, allowed + " or advised_T<i>")
     if report.objective_over not in OBJECTIVE_OVER:
         raise ConfigError("report.objective_over", report.objective_over, "best or mean")

@@ -8,10 +8,19 @@ lists of numbers (``advice.rho=[0.2,0.6]``) stay inside one vmapped program. A j
 ``report.objective`` (:func:`mtjax.cli.pipeline.objective`), the value an optimiser sweeper such
 as ``hydra/sweeper=optuna`` works on; when a multirun ends, ``mtjax.cli.callbacks`` collects
 its jobs (``sweep_summary.csv``, ``sweep_report.md``, merged shards).
+
+What a user meets ends in one ``mtjax: error:`` line, no traceback (``debug=true`` shows it):
+exit 2 for a study that cannot run as asked (a bad value, too large for this machine, runs gone
+non-finite), exit 1 for one the machine stopped (disk full, the run directory in use). SIGTERM
+and Ctrl-C stop after the chunk in flight, print the command that resumes, and exit 143 / 130.
+Inside a multirun the error line is printed and the error raised instead, so Hydra records the
+job as failed and runs the others.
 """
 
 from __future__ import annotations
 
+import shlex
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -25,8 +34,11 @@ from mtjax.analysis.tables import config_labels
 from mtjax.cli import rundir
 from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
 from mtjax.cli.pipeline import Study, objective, run_study
+from mtjax.core.errors import DirectoryInUse, StorageError
+from mtjax.engine import interrupt
 from mtjax.engine.compile_cache import use_compile_cache
 from mtjax.engine.devices import use_cpu_cores
+from mtjax.engine.lock import DirectoryLock
 from mtjax.engine.validate import ConfigError, NumericalError
 
 
@@ -43,18 +55,52 @@ def run(cfg: DictConfig, outdir: str | Path, overrides: Sequence[str] = ()) -> S
       The :class:`mtjax.cli.pipeline.Study`.
     """
     specs = build_experiments(cfg, tuple(overrides))
+    rundir.check_fits(specs, outdir)
     header = "\n".join(f"# {s.name}: {' '.join(s.overrides)}" for s in specs if s.overrides)
-    rundir.claim(outdir, cfg, fresh=cfg.runs.fresh)
-    study = run_study(
-        specs,
-        outdir,
-        name=cfg.experiment,
-        config_yaml=(header + "\n" if header else "") + OmegaConf.to_yaml(cfg, resolve=True),
-        figures=cfg.report.figures,
-        audit=cfg.report.audit,
-    )
-    rundir.release(outdir)
+    with DirectoryLock(outdir):
+        rundir.claim(outdir, cfg, fresh=cfg.runs.fresh)
+        study = run_study(
+            specs,
+            outdir,
+            name=cfg.experiment,
+            config_yaml=(header + "\n" if header else "") + OmegaConf.to_yaml(cfg, resolve=True),
+            figures=cfg.report.figures,
+            audit=cfg.report.audit,
+        )
+        rundir.release(outdir)
     return study
+
+
+def resume_command(outdir: str | Path, argv: Sequence[str] | None = None) -> str:
+    """The command line that resumes the study in ``outdir``: this one, with its run directory."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    key, where = "hydra.run.dir", Path(outdir)
+    if "-m" in args or "--multirun" in args:  # every job of the sweep resumes in its own dir
+        key, where = "hydra.sweep.dir", where.parent
+    if not any(a.startswith(f"{key}=") for a in args):
+        args.append(f"{key}={where}")
+    return shlex.join(["python", *_program(), *args])
+
+
+def _program() -> list[str]:
+    """How this process was started: ``-m mtjax.sweep``, ``-m mtjax.cli.sweep`` or a script."""
+    path = Path(sys.argv[0])
+    for module in ("mtjax.cli.sweep", "mtjax.sweep"):
+        if path.with_suffix("").parts[-len(module.split(".")) :] == tuple(module.split(".")):
+            return ["-m", module]
+    return [sys.argv[0]]
+
+
+def interrupted_text(signum: int, outdir: str | Path, checkpoint: bool) -> str:
+    """What an interrupted study prints: what is kept and the command that resumes it."""
+    name = signal.Signals(signum).name
+    if not checkpoint:
+        return f"mtjax: interrupted by {name}; nothing was saved (runs.checkpoint=false)"
+    return (
+        f"mtjax: interrupted by {name}; every finished chunk is saved in "
+        f"{rundir.checkpoint_dir(outdir)}\n"
+        f"mtjax: to resume, run the same command: {resume_command(outdir)}"
+    )
 
 
 def summary_text(study: Study) -> str:
@@ -90,6 +136,8 @@ def summary_text(study: Study) -> str:
 register_schema()
 
 
+# An absolute path: relative to this file, Hydra resolves it as a package when the entry point is
+# the shim ``python -m mtjax.sweep``, and finds no conf/ there.
 @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> float | None:
     """The Hydra entry point: one job of a run or multirun.
@@ -100,15 +148,23 @@ def main(cfg: DictConfig) -> float | None:
     use_cpu_cores()
     use_compile_cache(cfg.runs.compile_cache)
     hc = HydraConfig.get()
+    outdir = hc.runtime.output_dir
     try:
-        study = run(cfg, hc.runtime.output_dir, list(hc.overrides.task))
-    except (ConfigError, NumericalError) as err:
+        with interrupt.stop_between_chunks():
+            study = run(cfg, outdir, list(hc.overrides.task))
+    except KeyboardInterrupt as err:  # mtjax.core.errors.Interrupted, or a Ctrl-C outside a grid
+        signum = getattr(err, "signum", signal.SIGINT)
+        print(interrupted_text(signum, outdir, cfg.runs.checkpoint), file=sys.stderr)
+        sys.exit(128 + signum)
+    except (ConfigError, NumericalError, StorageError, DirectoryInUse) as err:
         if cfg.debug:
             raise
         print(f"mtjax: error: {err}", file=sys.stderr)  # no traceback (debug=true shows it)
+        if isinstance(err, StorageError):
+            print(f"mtjax: to resume: {resume_command(outdir)}", file=sys.stderr)
         if hc.mode == RunMode.MULTIRUN:
             raise  # Hydra records the job as failed and goes on with the others
-        sys.exit(2)
+        sys.exit(1 if isinstance(err, StorageError | DirectoryInUse) else 2)
     print(summary_text(study))
     if study.summary.empty:
         return None

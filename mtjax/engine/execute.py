@@ -74,12 +74,13 @@ def play_lanes(state, tables, *, params, teachers, lookup, goal_noise: bool, per
         functools.partial(play_step, goal_noise=goal_noise), in_axes=(0, 0, 0, t_axis, t_axis)
     )
     init = jax.vmap(functools.partial(play_init, goal_noise=goal_noise), in_axes=(0, 0, 0, t_axis))
+    start = init(state, tables, params, teachers)
     carry = jax.lax.while_loop(
         lambda c: jnp.min(c.ep) < tables.shape[1],  # a lane still plays
         lambda c: step(c, tables, params, teachers, lookup),
-        init(state, tables, params, teachers),
+        start,
     )
-    return jax.vmap(play_result)(carry)
+    return jax.vmap(play_result)(carry, start)
 
 
 def play_stretches(state, tables, params, teachers, lookup, *, stretch: int, **kw):
@@ -192,7 +193,9 @@ def _advance(
     t_axis = 0 if per_run else None
     table = lambda k, p, t: stretch_table(k, first, p, n, t)  # noqa: E731
     tables = jax.vmap(table, in_axes=(0, 0, t_axis))(keys, params, teachers)
-    lookup = jax.vmap(teacher_lookup)(teachers) if per_run else teacher_lookup(teachers)
+    rule = params.advice.rule  # static: the same for every lane
+    lookup_one = functools.partial(teacher_lookup, rule=rule)
+    lookup = jax.vmap(lookup_one)(teachers) if per_run else lookup_one(teachers)
     n_devices = 1 if mesh is None else mesh.size
     n_groups = keys.shape[0] // n_devices // (group or keys.shape[0] // n_devices)
     play = functools.partial(

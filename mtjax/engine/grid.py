@@ -1,9 +1,10 @@
 """Grids of runs: named numeric axes, stacked params, and each run's key.
 
 A run is identified by (experiment seed, its params, seed index). Its key folds the bit pattern
-of every leaf of its params into the experiment's root key, then the seed index, so it never
-depends on what else is batched with it: the same configuration gives the same stream in a
-one-run grid, in the full study, or in another experiment that shares it.
+of every leaf of its params (but the advising strategies' budget and thresholds, :data:`UNKEYED`)
+into the experiment's root key, then the seed index, so it never depends on what else is batched
+with it: the same configuration gives the same stream in a one-run grid, in the full study, or in
+another experiment that shares it.
 """
 
 from __future__ import annotations
@@ -37,14 +38,50 @@ AXES: dict[str, tuple[str, ...]] = {
     "temperature": ("selection", "temperature"),
     "ucb_c": ("selection", "ucb_c"),
     "risk_lambda": ("selection", "risk_lambda"),
+    "budget": ("advice", "budget"),
+    "threshold": ("advice", "threshold"),
+    "ask_threshold": ("advice", "ask_threshold"),
 }
+# Leaves a run's key does not fold in: the advising strategies' numbers. Runs that differ only in
+# them draw the same random numbers, so budgets and thresholds are compared pair by pair, and a
+# run with no budget is the run of the paper's mechanism, bit for bit.
+UNKEYED = frozenset({("advice", "budget"), ("advice", "threshold"), ("advice", "ask_threshold")})
+
+
+PLUGIN_GROUPS = ("selection", "advice")  # whose ``extra`` numbers are axes of their own name
+
+
+def axis_path(name: str, params: RunParams | None = None) -> tuple[str, ...]:
+    """Where axis ``name`` lives in :class:`RunParams`: a built-in axis of :data:`AXES`, or a
+    number in ``params.selection.extra`` / ``params.advice.extra`` (a user rule's own)."""
+    if name in AXES:
+        return AXES[name]
+    for group in PLUGIN_GROUPS if params is not None else ():
+        extra = getattr(params, group).extra
+        if isinstance(extra, Mapping) and name in extra:
+            return (group, "extra", name)
+    mine = [] if params is None else plugin_axes(params)
+    raise KeyError(f"unknown sweep axis {name!r}; known axes: {sorted(AXES) + mine}")
+
+
+def plugin_axes(params: RunParams) -> list[str]:
+    """The axis names that ``params``' selection and advice rules bring (their ``extra``)."""
+    names = []
+    for group in PLUGIN_GROUPS:
+        extra = getattr(params, group).extra
+        names += list(extra) if isinstance(extra, Mapping) else []
+    return names
+
+
+def _child(node, part: str):
+    return node[part] if isinstance(node, Mapping) else getattr(node, part)
 
 
 def get_axis(params: RunParams, name: str) -> Array:
     """The value of axis ``name`` in ``params``."""
     node = params
-    for part in _path(name):
-        node = getattr(node, part)
+    for part in axis_path(name, params):
+        node = _child(node, part)
     return node
 
 
@@ -52,27 +89,23 @@ def set_axis(params: RunParams, name: str, value) -> RunParams:
     """A copy of ``params`` with axis ``name`` set to ``value`` (any leading batch shape)."""
 
     def put(node, path):
-        if len(path) == 1:
-            old = getattr(node, path[0])
-            return replace(node, **{path[0]: jnp.asarray(value, old.dtype)})
-        return replace(node, **{path[0]: put(getattr(node, path[0]), path[1:])})
+        child = _child(node, path[0])
+        new = jnp.asarray(value, child.dtype) if len(path) == 1 else put(child, path[1:])
+        if isinstance(node, Mapping):
+            return {**node, path[0]: new}
+        return replace(node, **{path[0]: new})
 
-    return put(params, _path(name))
-
-
-def _path(name: str) -> tuple[str, ...]:
-    if name not in AXES:
-        raise KeyError(f"unknown sweep axis {name!r}; known axes: {sorted(AXES)}")
-    return AXES[name]
+    return put(params, axis_path(name, params))
 
 
-def product(axes: Mapping[str, Sequence[float]]) -> pd.DataFrame:
+def product(axes: Mapping[str, Sequence[float]], base: RunParams | None = None) -> pd.DataFrame:
     """The Cartesian product of named axis values: one row per configuration.
 
-    Later axes vary fastest, so ``{"rho": ..., "omega": ...}`` lists ω within each ρ.
+    Later axes vary fastest, so ``{"rho": ..., "omega": ...}`` lists ω within each ρ. Axes of a
+    user rule's own numbers need the ``base`` params that carry the rule.
     """
     for name in axes:
-        _path(name)
+        axis_path(name, base)
     rows = list(itertools.product(*[list(v) for v in axes.values()]))
     return pd.DataFrame(rows, columns=list(axes)) if axes else pd.DataFrame(index=[0])
 
@@ -97,10 +130,18 @@ def _leaf_bits(leaf: Array) -> Array:
     return flat.astype(jnp.uint32)
 
 
+def keyed_leaves(params: RunParams) -> list[Array]:
+    """The leaves of ``params`` a run key folds in: all but those of :data:`UNKEYED`."""
+    leaves = jax.tree_util.tree_leaves_with_path(params)
+    names = lambda path: tuple(getattr(k, "name", getattr(k, "key", None)) for k in path)  # noqa: E731
+    return [leaf for path, leaf in leaves if names(path) not in UNKEYED]
+
+
 def run_key(root: PRNGKey, params: RunParams, seed_index: Array) -> PRNGKey:
-    """The key of one run: every leaf value of ``params`` and the seed index folded into root."""
+    """The key of one run: the :func:`keyed_leaves` of ``params`` and the seed index folded into
+    root."""
     key = root
-    for leaf in jax.tree.leaves(params):
+    for leaf in keyed_leaves(params):
         for bits in _leaf_bits(leaf):
             key = jax.random.fold_in(key, bits)
     return jax.random.fold_in(key, seed_index)
@@ -118,7 +159,7 @@ def run_keys(root: PRNGKey, params: RunParams, seed_index: np.ndarray) -> PRNGKe
     n_runs = len(seed_index)
     key = np.broadcast_to(np.asarray(jax.random.key_data(root)), (n_runs, 2))
     with np.errstate(over="ignore"):
-        for leaf in jax.tree.leaves(params):
+        for leaf in keyed_leaves(params):
             for bits in _host_bits(np.asarray(leaf), n_runs).T:
                 key = _host_fold_in(key, bits)
         key = _host_fold_in(key, np.asarray(seed_index).astype(np.uint32))
