@@ -33,7 +33,7 @@ def _layer(module: str) -> int | None:
 
 def test_every_module_sits_in_a_layer_but_the_entry_points():
     loose = {m for m in _modules() if _layer(m) is None}  # the layers' own __init__ sit in them
-    assert loose == {"mtjax", "mtjax.sweep"}
+    assert loose == {"mtjax", "mtjax.sweep", "mtjax.collect"}
 
 
 def test_no_module_imports_from_a_layer_above_it():
