@@ -16,7 +16,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 
-from mtjax.analysis.tables import DEFAULT_KEYS, teacher_columns
+from mtjax.analysis.tables import DEFAULT_KEYS, present_keys, teacher_columns
 from mtjax.cli import pipeline, report, sweep
 from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
 from mtjax.core.errors import ConfigError
@@ -199,9 +199,9 @@ def check_outputs(outdir: Path, experiments: set[str]) -> None:
     assert set(episodes["experiment"]) == set(runs["experiment"]) == experiments
     for frame, cols in ((episodes, EPISODE_COLS), (runs, RUN_COLS), (summary, SUMMARY_COLS)):
         assert set(cols) <= set(frame.columns)
-    run_keys = [*DEFAULT_KEYS, "seed"]
-    assert len(runs) == len(episodes.groupby(run_keys, dropna=False))
-    assert len(summary) == len(runs.groupby(list(DEFAULT_KEYS), dropna=False))
+    keys = present_keys(runs, DEFAULT_KEYS)  # the strategies' keys only where they were set
+    assert len(runs) == len(episodes.groupby([*keys, "seed"], dropna=False))
+    assert len(summary) == len(runs.groupby(keys, dropna=False))
     assert (summary["n_runs"] == 2).all()
     shares = runs[teacher_columns(runs, "share_T")]
     advised = runs["advised"] > 0
