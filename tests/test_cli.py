@@ -64,7 +64,10 @@ def test_every_exp_matches_the_spec_table():
         assert got[name].axes == {"rho": grid, "omega": grid, "sigma": [0.0]}
         assert got[name].base.selection.rule == rule
         assert got[name].teachers.n_teachers == 5
-    assert got["drift"].drifts and not got["bias"].drifts
+    assert got["drift"].info.drifts and not got["bias"].info.drifts
+    assert got["baseline"].info.is_baseline and not got["drift"].info.is_baseline
+    assert got["bias"].info.teachers[4] == "T4 conservative"
+    assert got["bias"].info.scored and not got["drift"].info.scored
     assert got["bias"].constants["drift_interval"] == 0
     assert got["drift"].constants["drift_interval"] == 10
     assert got["baseline"].teachers is None and got["baseline"].constants["rho"] == 0.0

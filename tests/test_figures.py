@@ -106,8 +106,3 @@ def test_pick_best_medium_worst_rule():
     assert one["best"] == one["medium"] == one["worst"] == {"rho": 0.4, "omega": 0.6}
     with pytest.raises(ValueError):
         figures.pick_best_medium_worst(summary, experiment="bias")
-
-
-def test_teacher_names():
-    assert figures.teacher_names(5, "bias")[4] == "T4 conservative"
-    assert figures.teacher_names(3, "bias") == ["T0", "T1", "T2"]

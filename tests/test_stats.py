@@ -9,6 +9,7 @@ import pytest
 from scipy import stats as sps
 from statsmodels.stats.multicomp import pairwise_tukeyhsd
 
+from mtjax.analysis.info import ExperimentInfo, infer_experiments, reference
 from mtjax.analysis.stats import (
     cohens_d,
     contingency,
@@ -56,10 +57,18 @@ def runs() -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True)
 
 
+PROFILES = {"r_goal": [100, 10, 10, 10, 5], "r_step": [-0.1, -0.01, -0.1, -1.0, -0.05]}
+NAMES = tuple(f"T{i}" for i in range(5))
+INFOS = [
+    ExperimentInfo("drift", 10, NAMES, {"r_goal": [10] * 5, "r_step": [-0.1] * 5}),
+    ExperimentInfo("bias", 0, NAMES, PROFILES, scored=True),  # one fixed goal, rewards steer
+    ExperimentInfo("baseline", 10),
+]
+
+
 @pytest.fixture(scope="module")
 def result(runs) -> dict:
-    profiles = {"r_goal": [100, 10, 10, 10, 5], "r_step": [-0.1, -0.01, -0.1, -1.0, -0.05]}
-    return study_stats(runs, teacher_profiles=profiles)
+    return study_stats(runs, INFOS)
 
 
 def test_result_is_strict_json(result):
@@ -222,3 +231,31 @@ def test_jsonable_turns_nan_and_numpy_into_plain_values():
     out = jsonable({"a": np.float32(np.nan), "b": np.int64(3), "c": (np.True_, np.inf)})
     assert out == {"a": None, "b": 3, "c": [True, None]}
     assert type(out["b"]) is int
+
+
+def test_the_baseline_is_the_first_teacherless_experiment_of_the_same_drift():
+    drift, bias, base = INFOS
+    late = ExperimentInfo("baseline-late", 10)
+    static = ExperimentInfo("static-alone", 0)
+    assert reference(drift, [drift, bias, base, late]) == base
+    assert reference(late, [drift, base, late]) == base  # a second baseline is compared too
+    assert reference(base, INFOS) is None and reference(bias, INFOS) is None
+    assert reference(bias, [*INFOS, static]) == static
+    assert reference(drift, [drift, ExperimentInfo("tau5", 5)]) is None
+
+
+def test_facts_are_read_off_the_columns_without_infos(runs, result):
+    got = {i.name: i for i in infer_experiments(runs)}
+    assert got["baseline"].is_baseline and not got["drift"].is_baseline
+    assert got["drift"].teachers == NAMES and got["drift"].drifts
+    bias = runs["experiment"] == "bias"
+    inferred = study_stats(runs.assign(drift_interval=np.where(bias, 0, 10)))
+    assert inferred["drift"]["cohens_d"] == result["drift"]["cohens_d"]
+    assert inferred["bias"]["cohens_d"] is None and inferred["bias"]["pearson"] is None
+
+
+def test_experiment_info_round_trips_through_json():
+    info = INFOS[1]
+    assert ExperimentInfo.from_dict(json.loads(json.dumps(info.to_dict()))) == ExperimentInfo(
+        "bias", 0, NAMES, {k: list(v) for k, v in PROFILES.items()}, scored=True
+    )

@@ -37,7 +37,7 @@ def _run(experiment: str, rho: float, omega: float, seed: int, advice: int) -> p
             "rho": rho,
             "omega": omega,
             "sigma": 0.0,
-            "drift_interval": TAU,
+            "drift_interval": 0 if experiment == "bias" else TAU,  # bias: one fixed goal
             "seed": seed,
             "episode": episode,
             "return": 10.0 * (omega == 1.0) + OFFSETS[seed] + np.where(episode % 2, 1.0, -1.0),

@@ -3,7 +3,8 @@
 Figures are built on :class:`matplotlib.figure.Figure` directly, so no pyplot state and no GUI
 backend is involved. Colours are the Okabe-Ito palette (colour-blind safe) and ``cividis`` for
 the heatmap. Each function takes frames from :mod:`mtjax.analysis.tables` and an output
-path, and returns the path written.
+path, and returns the path written; given ``path=None`` it writes nothing and returns the
+:class:`~matplotlib.figure.Figure`, whose artists hold the data drawn (the tests read them back).
 """
 
 from __future__ import annotations
@@ -21,15 +22,11 @@ from mtjax.analysis.tables import DEFAULT_KEYS, config_labels, moving_average, t
 DPI = 150
 OKABE_ITO = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442")
 ROLE_COLOURS = {"best": "#009E73", "medium": "#E69F00", "worst": "#D55E00"}
-BIAS_TEACHERS = ("high reward", "low penalty", "balanced", "high penalty", "conservative")
 SYMBOLS = {"rho": "ρ", "omega": "ω"}
 MAX_DRIFT_LINES = 30
 
 
-def teacher_names(n: int, experiment: str = "") -> list[str]:
-    """Display names of ``n`` teachers: the bias profiles' names when ``n == 5`` in ``bias``."""
-    if experiment == "bias" and n == len(BIAS_TEACHERS):
-        return [f"T{i} {name}" for i, name in enumerate(BIAS_TEACHERS)]
+def _t_names(n: int) -> list[str]:
     return [f"T{i}" for i in range(n)]
 
 
@@ -38,7 +35,10 @@ def _figure(ncols: int = 1, nrows: int = 1, size: tuple[float, float] = (7.0, 4.
     return fig, fig.subplots(nrows, ncols, squeeze=False).ravel()
 
 
-def _save(fig: Figure, path: str | Path) -> Path:
+def _save(fig: Figure, path: str | Path | None) -> Path | Figure:
+    """Writes ``fig`` to ``path`` and returns the path; with no path, returns ``fig`` itself."""
+    if path is None:
+        return fig
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI)
@@ -105,6 +105,7 @@ def selection_distribution(
     path: str | Path,
     experiment: str = "bias",
     profiles: Mapping[str, Sequence[float]] | None = None,
+    names: Sequence[str] | None = None,
 ) -> Path:
     """Bar chart of each teacher's selection share (% of advised steps) in one experiment.
 
@@ -113,6 +114,7 @@ def selection_distribution(
         path: PNG to write.
         experiment: Experiment to show.
         profiles: Optional reward parameters per teacher, shown in the legend.
+        names: The teachers' display names (default ``T0``, ``T1``, ...).
 
     Returns:
         The path written.
@@ -121,7 +123,7 @@ def selection_distribution(
     counts = df[teacher_columns(df)].sum().to_numpy(dtype=float)
     total = counts.sum()
     shares = 100 * counts / total if total > 0 else np.zeros_like(counts)
-    names = teacher_names(counts.size, experiment)
+    names = list(names) if names and len(names) == counts.size else _t_names(counts.size)
     n_runs = int(df["n_runs"].sum()) if "n_runs" in df else len(df)
     fig, (ax,) = _figure()
     colours = [OKABE_ITO[i % len(OKABE_ITO)] for i in range(counts.size)]

@@ -10,7 +10,7 @@ become ``None`` so that the result can go straight to ``json.dump``.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -20,50 +20,54 @@ from scipy import stats as sps
 from scipy.stats.contingency import association
 from statsmodels.stats.anova import anova_lm
 
-from mtjax.analysis.tables import DEFAULT_KEYS, NO_DRIFT, config_labels, teacher_columns
+from mtjax.analysis.info import ExperimentInfo, infer_experiments, reference
+from mtjax.analysis.tables import DEFAULT_KEYS, config_labels, teacher_columns
 
-BASELINE = "baseline"
 ANOVA_TERMS = {"C(rho)": "rho", "C(omega)": "omega", "C(rho):C(omega)": "rho:omega"}
 
 
 def study_stats(
     runs: pd.DataFrame,
-    teacher_profiles: Mapping[str, Sequence[float]] | None = None,
+    experiments: Iterable[ExperimentInfo] | None = None,
     keys: Sequence[str] = DEFAULT_KEYS,
-    profile_experiments: Collection[str] = ("bias",),
-    no_drift: Collection[str] = NO_DRIFT,
 ) -> dict:
     """All statistics of a study, keyed by experiment name.
 
     Args:
         runs: Output of :func:`mtjax.analysis.tables.run_table`.
-        teacher_profiles: Reward parameters per teacher, e.g.
-            ``{"r_goal": [100, 10, 10, 10, 5], "r_step": [-0.1, -0.01, -0.1, -1.0, -0.05]}``.
+        experiments: What is known about each experiment, in study order (default: read off
+            the columns by :func:`mtjax.analysis.info.infer_experiments`). An experiment's
+            Cohen's d compares it with its :func:`mtjax.analysis.info.reference` baseline; its
+            Pearson correlations use its teachers' rewards where they steer the selection.
         keys: Configuration key columns.
-        profile_experiments: Experiments whose teachers the profiles describe (Pearson only).
-        no_drift: Experiments without drift; the baseline drifts, so they get no Cohen's d.
 
     Returns:
         ``{experiment: {"n_runs", "n_configs", "anova", "tukey", "cohens_d", "selection",
         "pearson"}}`` with plain Python values (see the per-part functions).
     """
-    baseline = runs.loc[runs["experiment"] == BASELINE, "mean_return"].to_numpy()
+    infos = list(infer_experiments(runs) if experiments is None else experiments)
+    by_name = {i.name: i for i in infos}
     out = {}
     for name, exp in runs.groupby("experiment", sort=True):
+        info = by_name.get(str(name), ExperimentInfo(str(name)))
+        base = reference(info, infos)
         exp = exp.assign(config=config_labels(exp, keys).to_numpy())
         selection = selection_stats(exp)
-        compare = name != BASELINE and name not in no_drift
-        use_profiles = teacher_profiles if name in profile_experiments else None
         out[str(name)] = {
             "n_runs": len(exp),
             "n_configs": int(exp["config"].nunique()),
             "anova": anova(exp),
             "tukey": tukey(exp),
-            "cohens_d": best_vs_baseline(exp, baseline, keys) if compare else None,
+            "cohens_d": None if base is None else best_vs_baseline(exp, _of(runs, base), keys),
             "selection": selection,
-            "pearson": pearson(selection, use_profiles),
+            "pearson": pearson(selection, info.selection_rewards),
         }
     return jsonable(out)
+
+
+def _of(runs: pd.DataFrame, info: ExperimentInfo) -> np.ndarray:
+    """Per-run mean returns of one experiment."""
+    return runs.loc[runs["experiment"] == info.name, "mean_return"].to_numpy()
 
 
 def anova(exp: pd.DataFrame) -> dict | None:

@@ -8,14 +8,13 @@ rates stay fractions in [0, 1] here; figures turn them into percentages.
 
 from __future__ import annotations
 
-from collections.abc import Collection, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
 DEFAULT_KEYS: tuple[str, ...] = ("experiment", "rho", "omega", "sigma", "drift_interval")
-NO_DRIFT: frozenset[str] = frozenset({"bias"})  # experiments with a single fixed goal
 ADVISED_PREFIX = "advised_T"
 SHARE_PREFIX = "share_T"
 
@@ -98,18 +97,13 @@ def _recoveries(success: np.ndarray, tau: int) -> np.ndarray:
     return first.mean(axis=-1)
 
 
-def run_table(
-    episodes: pd.DataFrame,
-    keys: Sequence[str] = DEFAULT_KEYS,
-    no_drift: Collection[str] = NO_DRIFT,
-) -> pd.DataFrame:
+def run_table(episodes: pd.DataFrame, keys: Sequence[str] = DEFAULT_KEYS) -> pd.DataFrame:
     """One row per run with its mean metrics, teacher shares and recovery after drift.
 
     Args:
         episodes: The engine's per-episode frame.
-        keys: Configuration key columns.
-        no_drift: Experiments without drift; their ``recovery_episodes`` is NaN. Every other
-            experiment drifts every ``drift_interval`` episodes (NaN if that column is absent).
+        keys: Configuration key columns. A run drifts every ``drift_interval`` episodes; its
+            ``recovery_episodes`` is NaN where that is 0 (one fixed goal) or the column absent.
 
     Returns:
         Keys, ``seed``, ``n_episodes``, ``mean_return``, ``success_rate``, ``mean_length``,
@@ -138,7 +132,7 @@ def run_table(
     runs["advised_share"] = runs["advised"] / runs["steps"].where(runs["steps"] > 0)
     runs = _add_shares(runs)
     runs["recovery_episodes"] = _run_recoveries(
-        ordered["success"].to_numpy(bool), firsts, sizes, starts, no_drift
+        ordered["success"].to_numpy(bool), firsts, sizes, starts
     )
     return runs.reset_index()
 
@@ -187,7 +181,6 @@ def _run_recoveries(
     firsts: pd.DataFrame,
     sizes: np.ndarray,
     starts: np.ndarray,
-    no_drift: Collection[str],
 ) -> np.ndarray:
     """Each run's :func:`recovery_episodes`.
 
@@ -196,15 +189,12 @@ def _run_recoveries(
         firsts: The first row of each run.
         sizes: Episodes of each run.
         starts: Where each run's episodes begin in ``success``.
-        no_drift: Experiments without drift: NaN, as runs without a positive drift interval.
     """
     out = np.full(len(sizes), np.nan)
     if "drift_interval" not in firsts or not len(sizes):
         return out
     tau = firsts["drift_interval"].to_numpy(float)
     drifts = np.isfinite(tau) & (tau > 0)
-    if "experiment" in firsts:
-        drifts &= ~firsts["experiment"].isin(list(no_drift)).to_numpy()
     taus = np.where(drifts, tau, 0).astype(np.int64)
     for size, t in set(zip(sizes[drifts], taus[drifts], strict=True)):
         which = np.flatnonzero(drifts & (sizes == size) & (taus == t))

@@ -17,6 +17,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from mtjax.analysis.info import ExperimentInfo
 from mtjax.core.advice import advice_params
 from mtjax.core.qlearning import agent_params
 from mtjax.core.selection import RULES, selection_params
@@ -179,31 +180,28 @@ class ExperimentSpec:
     config: dict = dataclasses.field(default_factory=dict)
 
     @property
-    def drifts(self) -> bool:
-        """Whether the goal changes during a run."""
-        return self.base.goals.shape[0] > 1
-
-    @property
     def n_configs(self) -> int:
         return math.prod(len(values) for values in self.axes.values())
 
     @property
-    def uses_scores(self) -> bool:
-        """Whether teachers are chosen by credited reward (so their rewards matter)."""
-        return self.teachers is not None and self.base.selection.rule != "goal"
-
-    def reward_parameters(self) -> dict[str, list[float]] | None:
-        """Each teacher's reward parameters and ε_0, for correlating with selection shares."""
-        if self.teachers is None:
-            return None
+    def info(self) -> ExperimentInfo:
+        """What the analysis needs to know about this experiment (it goes into ``meta.json``)."""
         t = self.teachers
+        if t is None:
+            return ExperimentInfo(self.name, self.constants["drift_interval"])
         values = {
             "r_goal": t.reward.goal,
             "r_step": t.reward.step,
             "r_timeout": t.reward.timeout,
             "eps_start": t.eps_start,
         }
-        return {k: [round(float(x), 6) for x in v] for k, v in values.items()}
+        return ExperimentInfo(
+            self.name,
+            self.constants["drift_interval"],
+            teachers=t.names,
+            rewards={k: [round(float(x), 6) for x in v] for k, v in values.items()},
+            scored=self.base.selection.rule != "goal",
+        )
 
 
 def build_experiments(cfg: DictConfig, overrides: tuple[str, ...] = ()) -> list[ExperimentSpec]:

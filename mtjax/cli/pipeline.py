@@ -20,7 +20,7 @@ import jax
 import numpy as np
 import pandas as pd
 
-from mtjax.analysis.stats import BASELINE, study_stats
+from mtjax.analysis.stats import study_stats
 from mtjax.analysis.tables import ADVISED_PREFIX, run_table, summary_table, teacher_columns
 from mtjax.cli import report
 from mtjax.cli.config import ExperimentSpec
@@ -133,23 +133,13 @@ def concat_episodes(frames: list[pd.DataFrame]) -> pd.DataFrame:
 
 
 def study_statistics(specs: tuple[ExperimentSpec, ...], runs: pd.DataFrame) -> dict:
-    """:func:`mtjax.analysis.stats.study_stats` per experiment, with each one's own teacher rewards.
+    """:func:`mtjax.analysis.stats.study_stats` of every experiment, in the order of ``specs``.
 
-    The Pearson correlation of teacher reward parameters with selection shares is computed for
-    experiments whose rule reads credited rewards; experiments sharing the same teachers share
-    one call. Each call sees the baseline runs, for Cohen's d.
+    Each experiment's facts (drift, teachers, their rewards) come from its spec
+    (:attr:`ExperimentSpec.info`), so Cohen's d finds its baseline and Pearson its rewards.
     """
-    no_drift = [s.name for s in specs if not s.drifts]
-    groups: dict[str, tuple[dict | None, list[str]]] = {}
-    for s in specs:
-        profiles = s.reward_parameters() if s.uses_scores else None
-        groups.setdefault(repr(profiles), (profiles, []))[1].append(s.name)
-    out: dict = {}
-    for profiles, names in groups.values():
-        subset = runs[runs["experiment"].isin([*names, BASELINE])]
-        stats = study_stats(subset, profiles, profile_experiments=names, no_drift=no_drift)
-        out.update({n: stats[n] for n in names if n in stats})
-    return {s.name: out[s.name] for s in specs if s.name in out}
+    stats = study_stats(runs, [s.info for s in specs])
+    return {s.name: stats[s.name] for s in specs if s.name in stats}
 
 
 def _environment() -> dict:
@@ -174,7 +164,8 @@ def run_study(
     """Runs every experiment, then writes the study's outputs into ``outdir``.
 
     Files: ``episodes.parquet``, ``runs.csv``, ``summary.csv``, ``stats.json``, ``figures/*.png``,
-    ``report.md``, ``config.yaml`` and ``meta.json`` (versions, devices, wall times per phase).
+    ``report.md``, ``config.yaml`` and ``meta.json`` (versions, devices, wall times per phase,
+    and each experiment's :class:`mtjax.analysis.info.ExperimentInfo` as its ``info``).
 
     Args:
       specs: the experiments, in the order they run.
@@ -200,10 +191,11 @@ def run_study(
             "n_runs": spec.n_configs * spec.seeds,
             "overrides": list(spec.overrides),
             "config": spec.config,
+            "info": spec.info.to_dict(),
         }
     start = time.perf_counter()
     episodes = concat_episodes(frames)
-    runs = run_table(episodes, no_drift=[s.name for s in specs if not s.drifts])
+    runs = run_table(episodes)
     summary = summary_table(runs)
     stats = study_statistics(specs, runs)
     files = [

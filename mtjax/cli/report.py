@@ -16,7 +16,7 @@ from typing import NamedTuple
 import pandas as pd
 
 from mtjax.analysis import figures as fig
-from mtjax.analysis.stats import BASELINE
+from mtjax.analysis.info import reference
 from mtjax.analysis.tables import (
     DEFAULT_KEYS,
     SHARE_PREFIX,
@@ -48,26 +48,28 @@ def _grid(spec: ExperimentSpec, axis: str) -> int:
 
 def _figure_plan(spec: ExperimentSpec, baseline: str | None) -> list[tuple[str, Callable]]:
     """``(file stem, draw(path, curves, summary, runs))`` of each figure the experiment has data
-    for; ``curves`` is its learning curve (with the baseline's) or None where none is needed."""
-    name, plan = spec.name, []
-    rewards = spec.reward_parameters() if spec.uses_scores else None
+    for; ``curves`` is its learning curve (with its baseline's) or None where none is needed."""
+    info, plan = spec.info, []
+    name, tau = info.name, info.drift_interval
+    rewards = info.selection_rewards
     profiles = {k: rewards[k] for k in LEGEND_PARAMETERS} if rewards else None
-    if spec.teachers is not None and spec.teachers.n_teachers >= 2:
+    if len(info.teachers) >= 2:
         plan.append(
-            ("selection", lambda p, c, s, r: fig.selection_distribution(r, p, name, profiles))
+            (
+                "selection",
+                lambda p, c, s, r: fig.selection_distribution(r, p, name, profiles, info.teachers),
+            )
         )
     if _grid(spec, "rho") >= 2 and _grid(spec, "omega") >= 2:
         plan.append(("heatmap", lambda p, c, s, r: fig.heatmap(s, p, name)))
-        if spec.drifts:
-            tau = spec.constants["drift_interval"]
+        if info.drifts:
 
             def draw(p, c, s, r):
                 best = fig.pick_best_medium_worst(s, name)
                 return fig.trajectories(c, p, best, tau, experiment=name, baseline=baseline or "")
 
             plan.append(("trajectories", draw))
-    if spec.teachers is None and spec.drifts:
-        tau = spec.constants["drift_interval"]
+    if info.is_baseline and info.drifts:
         plan.append(("baseline_curve", lambda p, c, s, r: fig.baseline_curve(c, p, tau, 20, name)))
     if _grid(spec, "sigma") >= 2 and spec.base.selection.rule == "goal":  # σ blurs goal rule only
         plan.append(("sigma", lambda p, c, s, r: fig.sigma_sweep(s, p, name)))
@@ -90,11 +92,11 @@ def draw_figures(
     Returns:
       The paths written, in experiment order.
     """
-    baseline = BASELINE if any(s.name == BASELINE for s in specs) else None
-    plans = {s.name: _figure_plan(s, baseline) for s in specs}
+    infos = [s.info for s in specs]
+    baselines = {i.name: getattr(reference(i, infos), "name", None) for i in infos}
+    plans = {s.name: _figure_plan(s, baselines[s.name]) for s in specs}
     wanted = {n for n, plan in plans.items() if any(_needs_curves(stem) for stem, _ in plan)}
-    if wanted and baseline is not None:
-        wanted.add(baseline)
+    wanted |= {baselines[n] for n in wanted if baselines[n] is not None}
     rows = episodes[episodes["experiment"].isin(wanted)]
     curves = learning_curve(rows) if len(rows) else None
     paths = []
