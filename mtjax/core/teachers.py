@@ -1,6 +1,10 @@
 """Teachers: the profiles they train under, the trained tables the student sees, presets.
 
 Training them is the engine's (:mod:`mtjax.engine.training`): it plays Q-learning runs.
+
+The presets here are the library's teacher tables; the command line's are
+``conf/teachers/<name>.yaml``, one per entry of :data:`TEACHER_PRESETS` (``none``: no teachers).
+``tests/test_presets.py`` checks the two value by value, so neither can change alone.
 """
 
 from __future__ import annotations
@@ -82,6 +86,7 @@ def teacher_profiles(
 
 
 DRIFT_GOALS = ((0, 0), (0, 9), (9, 0), (9, 9), (5, 5))
+BIAS_GOAL = (9, 9)  # the bias experiment's one fixed goal
 
 
 def drift_specialists() -> TeacherProfiles:
@@ -93,7 +98,7 @@ def drift_specialists() -> TeacherProfiles:
 def bias_profiles() -> TeacherProfiles:
     """Five teachers of goal (9, 9) with different rewards, fixed starts and ε_0."""
     return teacher_profiles(
-        [(9, 9)] * 5,
+        [BIAS_GOAL] * 5,
         [(100, -0.1, -10), (10, -0.01, -10), (10, -0.1, -10), (10, -1.0, -10), (5, -0.05, -10)],
         starts=[(0, 0), (0, 2), (2, 0), (3, 3), (1, 1)],
         eps_start=[0.10, 0.15, 0.20, 0.25, 0.30],
@@ -106,3 +111,6 @@ def bias_profiles() -> TeacherProfiles:
             "T4 conservative",
         ),
     )
+
+
+TEACHER_PRESETS = {"drift_specialists": drift_specialists, "bias_profiles": bias_profiles}

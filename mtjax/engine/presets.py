@@ -1,4 +1,9 @@
-"""The study's default run params and the experiments built from them."""
+"""The study's default run params and the experiments built from them.
+
+These defaults are the library's; the command line's are ``conf/`` (``env/``, ``agent/``,
+``selection/``, ``exp/``). ``tests/test_presets.py`` checks that ``+exp=drift`` and ``+exp=bias``
+compose into :func:`drift_run` and :func:`bias_run` field by field.
+"""
 
 from __future__ import annotations
 
@@ -8,10 +13,8 @@ from mtjax.core.advice import AdviceParams, advice_params
 from mtjax.core.env import STANDARD_PROFILE, EnvParams, reward_profile
 from mtjax.core.qlearning import AgentParams, agent_params
 from mtjax.core.selection import SelectionParams, selection_params
-from mtjax.core.teachers import DRIFT_GOALS
+from mtjax.core.teachers import BIAS_GOAL, DRIFT_GOALS
 from mtjax.engine.rollout import RunParams
-
-BIAS_GOAL = (9, 9)
 
 
 def run_params(
