@@ -8,8 +8,7 @@ equal, and a change to one side fails here until the other follows.
 
 from __future__ import annotations
 
-import jax
-import numpy as np
+import chex
 import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
@@ -37,11 +36,11 @@ def spec(*overrides: str):
 
 
 def assert_same_tree(got, want, what: str) -> None:
-    """Same structure and static fields, and every leaf equal in value and dtype."""
-    assert jax.tree_util.tree_structure(got) == jax.tree_util.tree_structure(want), what
-    for a, b in zip(jax.tree_util.tree_leaves(got), jax.tree_util.tree_leaves(want), strict=True):
-        a, b = np.asarray(a), np.asarray(b)
-        assert a.dtype == b.dtype and np.array_equal(a, b), f"{what}: {a} != {b}"
+    """Same structure and static fields, and every leaf equal in value, shape and dtype."""
+    try:
+        chex.assert_trees_all_equal(got, want, strict=True)
+    except AssertionError as err:
+        raise AssertionError(f"{what}: {err}") from None
 
 
 def test_every_teacher_table_is_a_python_preset():
