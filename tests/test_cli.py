@@ -339,3 +339,19 @@ def test_concat_episodes_gives_absent_teachers_zero_int_counts():
     assert both["advised_T0"].tolist() == [3, 1, 0, 0, 0]
     assert both["advised_T1"].tolist() == [0, 2, 0, 0, 0]
     assert (both.dtypes[["advised_T0", "advised_T1"]] == "int32").all()
+
+
+def test_the_figure_plan_follows_the_experiments_facts():
+    got = {s.name: s for s in specs("+exp=paper")}
+    stems = {name: [stem for stem, _ in report._figure_plan(s, None)] for name, s in got.items()}
+    assert stems["drift"] == ["selection", "heatmap", "trajectories"]
+    assert stems["bias"] == ["selection", "heatmap"]  # one fixed goal: no trajectories
+    assert stems["baseline"] == ["baseline_curve"]  # no teachers
+    assert stems["uncertainty"] == ["selection", "sigma"]
+    counts = {f"advised_T{i}": [i + 1] for i in range(5)}
+    runs = pd.DataFrame({"experiment": ["bias"], **counts})
+    draw = dict(report._figure_plan(got["bias"], None))["selection"]
+    ax = draw(None, None, None, runs).axes[0]  # no path: the Figure itself
+    names = [t.get_text() for t in ax.get_xticklabels()]
+    assert names == list(got["bias"].teachers.names)
+    assert ax.get_legend().get_texts()[0].get_text() == "T0 high reward, r_goal=100, r_step=-0.1"
