@@ -1,22 +1,38 @@
 """Suite-wide settings and helpers.
 
-Every test runs with JAX's key-reuse checker on, so a kernel that consumes one key twice fails
-wherever it is exercised. Statistical assertions derive their bounds from the sample size with
-:func:`binomial_bound`.
+Nothing a test runs writes to the home directory: JAX's compile cache and matplotlib's font
+cache live in a temporary directory for the session (below). Every test runs with JAX's
+key-reuse checker on, so a kernel that consumes one key twice fails wherever it is exercised.
+Statistical assertions derive their bounds from the sample size with :func:`binomial_bound`.
 """
 
 from __future__ import annotations
 
+import atexit
 import functools
 import math
+import os
+import shutil
+import tempfile
 
-import jax
+# Before JAX or matplotlib is imported: their caches go to one temporary directory of this
+# session, removed at exit, never to the home directory (JAX reads JAX_COMPILATION_CACHE_DIR
+# when it is imported, and mtjax.engine.compile_cache lets the variable win over
+# runs.compile_cache); command-line runs in subprocesses inherit both variables.
+SCRATCH = tempfile.mkdtemp(prefix="mtjax-tests-")
+atexit.register(shutil.rmtree, SCRATCH, ignore_errors=True)
+os.environ["JAX_COMPILATION_CACHE_DIR"] = os.path.join(SCRATCH, "xla")
+os.environ["MPLCONFIGDIR"] = os.path.join(SCRATCH, "matplotlib")
 
-import mtjax
-from mtjax.engine.execute import experiment_keys
-from mtjax.engine.training import train_shared
+import jax  # noqa: E402
+
+import mtjax  # noqa: E402
+from mtjax.engine.execute import experiment_keys  # noqa: E402
+from mtjax.engine.training import train_shared  # noqa: E402
 
 jax.config.update("jax_debug_key_reuse", True)
+jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+
 
 Z = 5.0  # z-score of every statistical bound: a false failure has probability below 1e-6
 

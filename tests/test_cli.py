@@ -21,7 +21,7 @@ from mtjax.cli import pipeline, report, sweep
 from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
 from mtjax.core.errors import ConfigError
 from mtjax.engine import io
-from mtjax.engine.compile_cache import MIN_COMPILE_ENV
+from mtjax.engine.compile_cache import ENV, MIN_COMPILE_ENV
 from mtjax.engine.study import run_grid
 
 EXPS = sorted(p.stem for p in (CONF_DIR / "exp").glob("*.yaml"))
@@ -223,8 +223,10 @@ def figure_names(outdir: Path) -> set[str]:
     return {p.stem for p in (outdir / "figures").glob("*.png")}
 
 
-def cli(*args: str, cwd: Path, **env_vars: str) -> subprocess.CompletedProcess:
+def cli(*args: str, cwd: Path, **env_vars: str | None) -> subprocess.CompletedProcess:
+    """``python -m mtjax.cli.sweep *args``; ``env_vars`` set variables (None: unset one)."""
     env = {**os.environ, "PYTHONWARNINGS": "ignore", **env_vars}
+    env = {k: v for k, v in env.items() if v is not None}
     cmd = [sys.executable, "-m", "mtjax.cli.sweep", *args]
     return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env, timeout=300)
 
@@ -251,7 +253,9 @@ def test_cli_refuses_a_bad_value_in_one_line(tmp_path):
 def test_the_compile_cache_is_filled_then_read_and_changes_no_result(tmp_path):
     cache = tmp_path / "cache"
     args = ["+exp=baseline", *TINY, "report.figures=false"]
-    every = {MIN_COMPILE_ENV: "0"}  # cache every program, however fast this machine compiles
+    # cache every program, however fast this machine compiles; runs.compile_cache decides
+    # where, not the suite's own cache directory (conftest), which would win over it
+    every = {MIN_COMPILE_ENV: "0", ENV: None}
 
     def run(name: str, where: str) -> None:
         done = cli(
