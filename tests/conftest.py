@@ -1,28 +1,34 @@
 """Suite-wide settings and helpers.
 
 Nothing a test runs writes to the home directory: JAX's compile cache and matplotlib's font
-cache live in a temporary directory for the session (below). Every test runs with JAX's
+cache live under the system's temporary directory (below). Every test runs with JAX's
 key-reuse checker on, so a kernel that consumes one key twice fails wherever it is exercised.
 Statistical assertions derive their bounds from the sample size with :func:`binomial_bound`.
 """
 
 from __future__ import annotations
 
-import atexit
 import functools
 import math
 import os
-import shutil
 import tempfile
+from pathlib import Path
 
-# Before JAX or matplotlib is imported: their caches go to one temporary directory of this
-# session, removed at exit, never to the home directory (JAX reads JAX_COMPILATION_CACHE_DIR
-# when it is imported, and mtjax.engine.compile_cache lets the variable win over
-# runs.compile_cache); command-line runs in subprocesses inherit both variables.
-SCRATCH = tempfile.mkdtemp(prefix="mtjax-tests-")
-atexit.register(shutil.rmtree, SCRATCH, ignore_errors=True)
-os.environ["JAX_COMPILATION_CACHE_DIR"] = os.path.join(SCRATCH, "xla")
-os.environ["MPLCONFIGDIR"] = os.path.join(SCRATCH, "matplotlib")
+# Before JAX or matplotlib is imported: their caches go to a directory under the system's
+# temporary directory (MTJAX_TEST_CACHE_DIR to choose another), never to the home directory.
+# JAX reads JAX_COMPILATION_CACHE_DIR when it is imported, mtjax.engine.compile_cache lets it
+# win over runs.compile_cache, and command-line runs in subprocesses inherit it. The directory
+# outlives the session on purpose: the suite's programs take most of its time to compile, and a
+# rerun loads them instead (a cache entry is keyed by the program and JAX's version, so a
+# changed kernel compiles afresh; deleting the directory at any time is safe).
+SCRATCH = Path(
+    os.environ.get("MTJAX_TEST_CACHE_DIR")
+    or Path(tempfile.gettempdir()) / f"mtjax-tests-{os.getuid()}"
+)
+SCRATCH.mkdir(mode=0o700, parents=True, exist_ok=True)
+os.environ["JAX_COMPILATION_CACHE_DIR"] = str(SCRATCH / "xla")
+os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"  # the suite's programs are small
+os.environ["MPLCONFIGDIR"] = str(SCRATCH / "matplotlib")
 
 import jax  # noqa: E402
 
