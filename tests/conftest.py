@@ -31,6 +31,7 @@ os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"  # the suite's pr
 os.environ["MPLCONFIGDIR"] = str(SCRATCH / "matplotlib")
 
 import jax  # noqa: E402
+import pytest  # noqa: E402
 
 import mtjax  # noqa: E402
 from mtjax.engine.execute import experiment_keys  # noqa: E402
@@ -38,6 +39,14 @@ from mtjax.engine.training import train_shared  # noqa: E402
 
 jax.config.update("jax_debug_key_reuse", True)
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Every end-to-end test (``e2e``) is ``slow`` too, so ``-m "not slow"`` leaves it out."""
+    for item in items:
+        if item.get_closest_marker("e2e"):
+            item.add_marker(pytest.mark.slow)
 
 
 Z = 5.0  # z-score of every statistical bound: a false failure has probability below 1e-6

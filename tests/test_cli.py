@@ -77,7 +77,8 @@ def test_every_exp_matches_the_spec_table():
     np.testing.assert_allclose(bias.reward.goal, [100, 10, 10, 10, 5])
     np.testing.assert_allclose(bias.eps_start, [0.10, 0.15, 0.20, 0.25, 0.30])
     assert not bias.random_start and tuple(map(tuple, bias.start.tolist()))[3] == (3, 3)
-    for name in EXPS:  # every exp file composes on its own, one experiment or several parts
+    # every other exp file composes on its own too (ablation's 22 parts: tests/test_ablation.py)
+    for name in sorted(set(EXPS) - {"paper", "ablation"}):
         assert specs(f"+exp={name}")
 
 

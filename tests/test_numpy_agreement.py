@@ -17,6 +17,8 @@ Z = 4.0  # two-sided ~6e-5 per comparison under the null: with ~20 comparisons, 
 N_RUNS, EPISODES, TEACHER_EPISODES = 16, 120, 300
 
 
+pytestmark = pytest.mark.slow  # the NumPy loop plays every run step by step in Python
+
 CASES = [("drift", 1.0, 1.0), ("drift", 0.6, 0.6), ("bias", 0.8, 0.8)]
 
 

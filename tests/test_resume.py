@@ -9,6 +9,7 @@ import sys
 import textwrap
 
 import numpy as np
+import pytest
 
 import mtjax
 
@@ -52,6 +53,7 @@ def _kill_after(checkpoint, n_chunks: int) -> list[str]:
     return seen
 
 
+@pytest.mark.slow  # a fresh process compiles the grid before it is killed
 def test_sigkilled_grid_resumes_bit_identical(tmp_path):
     seen = _kill_after(tmp_path / "ckpt", n_chunks=3)
     assert seen[-1].startswith("chunk 0")  # killed inside the first block, before the end
