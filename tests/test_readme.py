@@ -28,3 +28,6 @@ def test_ci_runs_exactly_the_readme_test_command():
     test_command = next(c for c in commands if "pytest" in c)
     ci_lines = (ROOT / ".ci" / "run").read_text().splitlines()
     assert test_command in ci_lines
+    # pytest ends the command under `set -e`, so its exit status is CI's: 5 (no test collected)
+    # fails CI as any failure does
+    assert "set -euo pipefail" in ci_lines and test_command.endswith("python -m pytest -q")
