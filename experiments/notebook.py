@@ -61,5 +61,7 @@ summary[["rho", "omega", "n_runs", "mean_return", "success_rate", "share_T0", "s
 
 # %%
 rewards = {"r_goal": [float(x) for x in profiles.reward.goal]}
-path = figures.selection_distribution(runs, OUT / "selection_bias.png", "bias", rewards)
+path = figures.selection_distribution(
+    runs, OUT / "selection_bias.png", "bias", rewards, names=profiles.names
+)
 print(f"wrote {path}")

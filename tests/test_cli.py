@@ -16,6 +16,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 
+from mtjax.analysis.info import ExperimentInfo
 from mtjax.analysis.tables import DEFAULT_KEYS, teacher_columns
 from mtjax.cli import pipeline, report, sweep
 from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
@@ -215,6 +216,8 @@ def check_outputs(outdir: Path, experiments: set[str]) -> None:
     assert set(stats) == experiments
     meta = json.loads((outdir / "meta.json").read_text())
     assert set(meta["experiments"]) == experiments and meta["wall_s"]["compile_run"] > 0
+    infos = [ExperimentInfo.from_dict(e["info"]) for e in meta["experiments"].values()]
+    assert {i.name for i in infos} == experiments
     text = (outdir / "report.md").read_text()
     for png in (outdir / "figures").glob("*.png"):
         assert png.stat().st_size > 10_000 and f"figures/{png.name}" in text
