@@ -26,7 +26,7 @@ SYMBOLS = {"rho": "ρ", "omega": "ω"}
 MAX_DRIFT_LINES = 30
 
 
-def _t_names(n: int) -> list[str]:
+def _default_names(n: int) -> list[str]:
     return [f"T{i}" for i in range(n)]
 
 
@@ -102,16 +102,16 @@ def _line(ax, curve: pd.DataFrame, name: str, window: int, colour: str, label: s
 
 def selection_distribution(
     data: pd.DataFrame,
-    path: str | Path,
+    path: str | Path | None,
     experiment: str = "bias",
     profiles: Mapping[str, Sequence[float]] | None = None,
     names: Sequence[str] | None = None,
-) -> Path:
+) -> Path | Figure:
     """Bar chart of each teacher's selection share (% of advised steps) in one experiment.
 
     Args:
         data: Run table or summary table (both carry the ``advised_T*`` totals).
-        path: PNG to write.
+        path: PNG to write (None: return the Figure instead).
         experiment: Experiment to show.
         profiles: Optional reward parameters per teacher, shown in the legend.
         names: The teachers' display names (default ``T0``, ``T1``, ...).
@@ -123,7 +123,7 @@ def selection_distribution(
     counts = df[teacher_columns(df)].sum().to_numpy(dtype=float)
     total = counts.sum()
     shares = 100 * counts / total if total > 0 else np.zeros_like(counts)
-    names = list(names) if names and len(names) == counts.size else _t_names(counts.size)
+    names = list(names) if names and len(names) == counts.size else _default_names(counts.size)
     n_runs = int(df["n_runs"].sum()) if "n_runs" in df else len(df)
     fig, (ax,) = _figure()
     colours = [OKABE_ITO[i % len(OKABE_ITO)] for i in range(counts.size)]
@@ -145,16 +145,16 @@ def selection_distribution(
 
 def baseline_curve(
     curves: pd.DataFrame,
-    path: str | Path,
+    path: str | Path | None,
     drift_interval: int | None = 10,
     window: int = 20,
     experiment: str = "baseline",
-) -> Path:
+) -> Path | Figure:
     """Learning curve of Q-learning without teachers under drift: return and success rate.
 
     Args:
         curves: Output of :func:`mtjax.analysis.tables.learning_curve`.
-        path: PNG to write.
+        path: PNG to write (None: return the Figure instead).
         drift_interval: τ, for marking drift events (``None``: no marks).
         window: Moving average applied to the seed mean here; with ``1`` the curves are drawn
             as given, with their 95% CI across seeds (smooth them in ``learning_curve`` then).
@@ -179,13 +179,15 @@ def baseline_curve(
     return _save(fig, path)
 
 
-def heatmap(summary: pd.DataFrame, path: str | Path, experiment: str = "drift") -> Path:
+def heatmap(
+    summary: pd.DataFrame, path: str | Path | None, experiment: str = "drift"
+) -> Path | Figure:
     """ρ × ω heatmap of mean return with annotated cells and the zero-return contour.
 
     Args:
         summary: Output of :func:`mtjax.analysis.tables.summary_table`; rows sharing (ρ, ω)
             are averaged.
-        path: PNG to write.
+        path: PNG to write (None: return the Figure instead).
         experiment: Experiment to show.
 
     Returns:
@@ -220,19 +222,19 @@ def heatmap(summary: pd.DataFrame, path: str | Path, experiment: str = "drift") 
 
 def trajectories(
     curves: pd.DataFrame,
-    path: str | Path,
+    path: str | Path | None,
     configs: Mapping[str, Mapping[str, object]],
     drift_interval: int | None = 10,
     window: int = 20,
     zoom: int = 50,
     experiment: str = "drift",
     baseline: str = "baseline",
-) -> Path:
+) -> Path | Figure:
     """Learning curves of chosen configurations against the baseline, whole run and a zoom.
 
     Args:
         curves: Output of :func:`mtjax.analysis.tables.learning_curve` (unsmoothed).
-        path: PNG to write.
+        path: PNG to write (None: return the Figure instead).
         configs: Role to key values, e.g. from :func:`pick_best_medium_worst`.
         drift_interval: τ, for marking drift events in the zoom (``None``: no marks).
         window: Moving-average window of the whole-run panel.
@@ -270,15 +272,15 @@ def trajectories(
 
 def sigma_sweep(
     summary: pd.DataFrame,
-    path: str | Path,
+    path: str | Path | None,
     experiment: str = "uncertainty",
     keys: Sequence[str] = DEFAULT_KEYS,
-) -> Path:
+) -> Path | Figure:
     """Mean return and success rate against goal-perception noise σ, ± 1 SD across runs.
 
     Args:
         summary: Output of :func:`mtjax.analysis.tables.summary_table`.
-        path: PNG to write.
+        path: PNG to write (None: return the Figure instead).
         experiment: Experiment sweeping σ.
         keys: Configuration keys; one line per combination of the keys other than σ.
 

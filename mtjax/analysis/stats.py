@@ -49,7 +49,7 @@ def study_stats(
     by_name = {i.name: i for i in infos}
     out = {}
     for name, exp in runs.groupby("experiment", sort=True):
-        info = by_name.get(str(name), ExperimentInfo(str(name)))
+        info = by_name.get(str(name)) or infer_experiments(exp)[0]
         base = reference(info, infos)
         exp = exp.assign(config=config_labels(exp, keys).to_numpy())
         selection = selection_stats(exp)
