@@ -1,22 +1,53 @@
 """Suite-wide settings and helpers.
 
-Every test runs with JAX's key-reuse checker on, so a kernel that consumes one key twice fails
-wherever it is exercised. Statistical assertions derive their bounds from the sample size with
-:func:`binomial_bound`.
+Nothing a test runs writes to the home directory: JAX's compile cache and matplotlib's font
+cache live under the system's temporary directory (below). Every test runs with JAX's
+key-reuse checker on, so a kernel that consumes one key twice fails wherever it is exercised.
+Statistical assertions derive their bounds from the sample size with :func:`binomial_bound`.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import os
+import tempfile
+from pathlib import Path
 
-import jax
+# Before JAX or matplotlib is imported: their caches go to a directory under the system's
+# temporary directory (MTJAX_TEST_CACHE_DIR to choose another), never to the home directory.
+# JAX reads JAX_COMPILATION_CACHE_DIR when it is imported, mtjax.engine.compile_cache lets it
+# win over runs.compile_cache, and command-line runs in subprocesses inherit it. The directory
+# outlives the session on purpose: the suite's programs take most of its time to compile, and a
+# rerun loads them instead (a cache entry is keyed by the program and JAX's version, so a
+# changed kernel compiles afresh; deleting the directory at any time is safe).
+SCRATCH = Path(
+    os.environ.get("MTJAX_TEST_CACHE_DIR")
+    or Path(tempfile.gettempdir()) / f"mtjax-tests-{os.getuid()}"
+)
+SCRATCH.mkdir(mode=0o700, parents=True, exist_ok=True)
+os.environ["JAX_COMPILATION_CACHE_DIR"] = str(SCRATCH / "xla")
+os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"  # the suite's programs are small
+os.environ["MPLCONFIGDIR"] = str(SCRATCH / "matplotlib")
 
-import mtjax
-from mtjax.engine.execute import experiment_keys
-from mtjax.engine.training import train_shared
+import jax  # noqa: E402
+import pytest  # noqa: E402
+
+import mtjax  # noqa: E402
+from mtjax.engine.execute import experiment_keys  # noqa: E402
+from mtjax.engine.training import train_shared  # noqa: E402
 
 jax.config.update("jax_debug_key_reuse", True)
+jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Every end-to-end test (``e2e``) is ``slow`` too, so ``-m "not slow"`` leaves it out."""
+    for item in items:
+        if item.get_closest_marker("e2e"):
+            item.add_marker(pytest.mark.slow)
+
 
 Z = 5.0  # z-score of every statistical bound: a false failure has probability below 1e-6
 

@@ -16,12 +16,13 @@ import pytest
 from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 
+from mtjax.analysis.info import ExperimentInfo
 from mtjax.analysis.tables import DEFAULT_KEYS, present_keys, teacher_columns
 from mtjax.cli import pipeline, report, sweep
 from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
 from mtjax.core.errors import ConfigError
 from mtjax.engine import io
-from mtjax.engine.compile_cache import MIN_COMPILE_ENV
+from mtjax.engine.compile_cache import ENV, MIN_COMPILE_ENV
 from mtjax.engine.study import run_grid
 
 EXPS = sorted(p.stem for p in (CONF_DIR / "exp").glob("*.yaml"))
@@ -64,7 +65,10 @@ def test_every_exp_matches_the_spec_table():
         assert got[name].axes == {"rho": grid, "omega": grid, "sigma": [0.0]}
         assert got[name].base.selection.rule.name == rule
         assert got[name].teachers.n_teachers == 5
-    assert got["drift"].drifts and not got["bias"].drifts
+    assert got["drift"].info.drifts and not got["bias"].info.drifts
+    assert got["baseline"].info.is_baseline and not got["drift"].info.is_baseline
+    assert got["bias"].info.teachers[4] == "T4 conservative"
+    assert got["bias"].info.scored and not got["drift"].info.scored
     assert got["bias"].constants["drift_interval"] == 0
     assert got["drift"].constants["drift_interval"] == 10
     assert got["baseline"].teachers is None and got["baseline"].constants["rho"] == 0.0
@@ -74,7 +78,8 @@ def test_every_exp_matches_the_spec_table():
     np.testing.assert_allclose(bias.reward.goal, [100, 10, 10, 10, 5])
     np.testing.assert_allclose(bias.eps_start, [0.10, 0.15, 0.20, 0.25, 0.30])
     assert not bias.random_start and tuple(map(tuple, bias.start.tolist()))[3] == (3, 3)
-    for name in EXPS:  # every exp file composes on its own, one experiment or several parts
+    # every other exp file composes on its own too (ablation's 22 parts: tests/test_ablation.py)
+    for name in sorted(set(EXPS) - {"paper", "ablation"}):
         assert specs(f"+exp={name}")
 
 
@@ -211,6 +216,8 @@ def check_outputs(outdir: Path, experiments: set[str]) -> None:
     assert set(stats) == experiments
     meta = json.loads((outdir / "meta.json").read_text())
     assert set(meta["experiments"]) == experiments and meta["wall_s"]["compile_run"] > 0
+    infos = [ExperimentInfo.from_dict(e["info"]) for e in meta["experiments"].values()]
+    assert {i.name for i in infos} == experiments
     text = (outdir / "report.md").read_text()
     for png in (outdir / "figures").glob("*.png"):
         assert png.stat().st_size > 10_000 and f"figures/{png.name}" in text
@@ -220,8 +227,10 @@ def figure_names(outdir: Path) -> set[str]:
     return {p.stem for p in (outdir / "figures").glob("*.png")}
 
 
-def cli(*args: str, cwd: Path, **env_vars: str) -> subprocess.CompletedProcess:
+def cli(*args: str, cwd: Path, **env_vars: str | None) -> subprocess.CompletedProcess:
+    """``python -m mtjax.cli.sweep *args``; ``env_vars`` set variables (None: unset one)."""
     env = {**os.environ, "PYTHONWARNINGS": "ignore", **env_vars}
+    env = {k: v for k, v in env.items() if v is not None}
     cmd = [sys.executable, "-m", "mtjax.sweep", *args]
     return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env, timeout=300)
 
@@ -248,7 +257,9 @@ def test_cli_refuses_a_bad_value_in_one_line(tmp_path):
 def test_the_compile_cache_is_filled_then_read_and_changes_no_result(tmp_path):
     cache = tmp_path / "cache"
     args = ["+exp=baseline", *TINY, "report.figures=false"]
-    every = {MIN_COMPILE_ENV: "0"}  # cache every program, however fast this machine compiles
+    # cache every program, however fast this machine compiles; runs.compile_cache decides
+    # where, not the suite's own cache directory (conftest), which would win over it
+    every = {MIN_COMPILE_ENV: "0", ENV: None}
 
     def run(name: str, where: str) -> None:
         done = cli(
@@ -336,3 +347,19 @@ def test_concat_episodes_gives_absent_teachers_zero_int_counts():
     assert both["advised_T0"].tolist() == [3, 1, 0, 0, 0]
     assert both["advised_T1"].tolist() == [0, 2, 0, 0, 0]
     assert (both.dtypes[["advised_T0", "advised_T1"]] == "int32").all()
+
+
+def test_the_figure_plan_follows_the_experiments_facts():
+    got = {s.name: s for s in specs("+exp=paper")}
+    stems = {name: [stem for stem, _ in report._figure_plan(s, None)] for name, s in got.items()}
+    assert stems["drift"] == ["selection", "heatmap", "trajectories"]
+    assert stems["bias"] == ["selection", "heatmap"]  # one fixed goal: no trajectories
+    assert stems["baseline"] == ["baseline_curve"]  # no teachers
+    assert stems["uncertainty"] == ["selection", "sigma"]
+    counts = {f"advised_T{i}": [i + 1] for i in range(5)}
+    runs = pd.DataFrame({"experiment": ["bias"], **counts})
+    draw = dict(report._figure_plan(got["bias"], None))["selection"]
+    ax = draw(None, None, None, runs).axes[0]  # no path: the Figure itself
+    names = [t.get_text() for t in ax.get_xticklabels()]
+    assert names == list(got["bias"].teachers.names)
+    assert ax.get_legend().get_texts()[0].get_text() == "T0 high reward, r_goal=100, r_step=-0.1"

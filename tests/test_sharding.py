@@ -8,8 +8,11 @@ import sys
 import textwrap
 
 import numpy as np
+import pytest
 
 from mtjax.engine.results import METRICS
+
+pytestmark = pytest.mark.slow  # two fresh processes, each compiling the grid
 
 SCRIPT = textwrap.dedent(
     """

@@ -3,7 +3,8 @@
 Figures are built on :class:`matplotlib.figure.Figure` directly, so no pyplot state and no GUI
 backend is involved. Colours are the Okabe-Ito palette (colour-blind safe) and ``cividis`` for
 the heatmap. Each function takes frames from :mod:`mtjax.analysis.tables` and an output
-path, and returns the path written.
+path, and returns the path written; given ``path=None`` it writes nothing and returns the
+:class:`~matplotlib.figure.Figure`, whose artists hold the data drawn (the tests read them back).
 """
 
 from __future__ import annotations
@@ -23,15 +24,11 @@ from mtjax.analysis.tables import DEFAULT_KEYS, config_labels, moving_average, t
 DPI = 150
 OKABE_ITO = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442")
 ROLE_COLOURS = {"best": "#009E73", "medium": "#E69F00", "worst": "#D55E00"}
-BIAS_TEACHERS = ("high reward", "low penalty", "balanced", "high penalty", "conservative")
 SYMBOLS = {"rho": "ρ", "omega": "ω"}
 MAX_DRIFT_LINES = 30
 
 
-def teacher_names(n: int, experiment: str = "") -> list[str]:
-    """Display names of ``n`` teachers: the bias profiles' names when ``n == 5`` in ``bias``."""
-    if experiment == "bias" and n == len(BIAS_TEACHERS):
-        return [f"T{i} {name}" for i, name in enumerate(BIAS_TEACHERS)]
+def _default_names(n: int) -> list[str]:
     return [f"T{i}" for i in range(n)]
 
 
@@ -40,7 +37,10 @@ def _figure(ncols: int = 1, nrows: int = 1, size: tuple[float, float] = (7.0, 4.
     return fig, fig.subplots(nrows, ncols, squeeze=False).ravel()
 
 
-def _save(fig: Figure, path: str | Path) -> Path:
+def _save(fig: Figure, path: str | Path | None) -> Path | Figure:
+    """Writes ``fig`` to ``path`` and returns the path; with no path, returns ``fig`` itself."""
+    if path is None:
+        return fig
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI)
@@ -125,11 +125,11 @@ def _keep_lines_in_view(ax, lines: Sequence[np.ndarray], factor: float = 3.0) ->
 
 def selection_distribution(
     data: pd.DataFrame,
-    path: str | Path,
+    path: str | Path | None,
     experiment: str = "bias",
     profiles: Mapping[str, Sequence[float]] | None = None,
     names: Sequence[str] | None = None,
-) -> Path:
+) -> Path | Figure:
     """Bar chart of each teacher's selection share (% of advised steps) in one experiment.
 
     The bars are labelled on the axis with the teachers' names (``names``, e.g. ``T0 goal
@@ -138,10 +138,10 @@ def selection_distribution(
 
     Args:
         data: Run table or summary table (both carry the ``advised_T*`` totals).
-        path: PNG to write.
+        path: PNG to write (None: return the Figure instead).
         experiment: Experiment to show.
         profiles: Optional reward parameters per teacher, shown in the legend.
-        names: Display names of the teachers (default: :func:`teacher_names`).
+        names: The teachers' display names (default ``T0``, ``T1``, ...).
 
     Returns:
         The path written.
@@ -150,8 +150,7 @@ def selection_distribution(
     counts = df[teacher_columns(df)].sum().to_numpy(dtype=float)
     total = counts.sum()
     shares = 100 * counts / total if total > 0 else np.zeros_like(counts)
-    names = list(names) if names and len(names) == counts.size else None
-    names = names or teacher_names(counts.size, experiment)
+    names = list(names) if names and len(names) == counts.size else _default_names(counts.size)
     n_runs = int(df["n_runs"].sum()) if "n_runs" in df else len(df)
     fig, (ax,) = _figure()
     colours = [OKABE_ITO[i % len(OKABE_ITO)] for i in range(counts.size)]
@@ -175,16 +174,16 @@ def selection_distribution(
 
 def baseline_curve(
     curves: pd.DataFrame,
-    path: str | Path,
+    path: str | Path | None,
     drift_interval: int | None = 10,
     window: int = 20,
     experiment: str = "baseline",
-) -> Path:
+) -> Path | Figure:
     """Learning curve of Q-learning without teachers under drift: return and success rate.
 
     Args:
         curves: Output of :func:`mtjax.analysis.tables.learning_curve`.
-        path: PNG to write.
+        path: PNG to write (None: return the Figure instead).
         drift_interval: τ, for marking drift events (``None``: no marks).
         window: Moving average applied to the seed mean here; with ``1`` the curves are drawn
             as given, with their 95% CI across seeds (smooth them in ``learning_curve`` then).
@@ -210,13 +209,15 @@ def baseline_curve(
     return _save(fig, path)
 
 
-def heatmap(summary: pd.DataFrame, path: str | Path, experiment: str = "drift") -> Path:
+def heatmap(
+    summary: pd.DataFrame, path: str | Path | None, experiment: str = "drift"
+) -> Path | Figure:
     """ρ × ω heatmap of mean return with annotated cells and the zero-return contour.
 
     Args:
         summary: Output of :func:`mtjax.analysis.tables.summary_table`; rows sharing (ρ, ω)
             are averaged.
-        path: PNG to write.
+        path: PNG to write (None: return the Figure instead).
         experiment: Experiment to show.
 
     Returns:
@@ -254,19 +255,19 @@ def heatmap(summary: pd.DataFrame, path: str | Path, experiment: str = "drift") 
 
 def trajectories(
     curves: pd.DataFrame,
-    path: str | Path,
+    path: str | Path | None,
     configs: Mapping[str, Mapping[str, object]],
     drift_interval: int | None = 10,
     window: int = 20,
     zoom: int = 50,
     experiment: str = "drift",
     baseline: str = "baseline",
-) -> Path:
+) -> Path | Figure:
     """Learning curves of chosen configurations against the baseline, whole run and a zoom.
 
     Args:
         curves: Output of :func:`mtjax.analysis.tables.learning_curve` (unsmoothed).
-        path: PNG to write.
+        path: PNG to write (None: return the Figure instead).
         configs: Role to key values, e.g. from :func:`pick_best_medium_worst`.
         drift_interval: τ, for marking drift events in the zoom (``None``: no marks).
         window: Moving-average window of the whole-run panel.
@@ -306,15 +307,15 @@ def trajectories(
 
 def sigma_sweep(
     summary: pd.DataFrame,
-    path: str | Path,
+    path: str | Path | None,
     experiment: str = "uncertainty",
     keys: Sequence[str] = DEFAULT_KEYS,
-) -> Path:
+) -> Path | Figure:
     """Mean return and success rate against goal-perception noise σ, ± 1 SD across runs.
 
     Args:
         summary: Output of :func:`mtjax.analysis.tables.summary_table`.
-        path: PNG to write.
+        path: PNG to write (None: return the Figure instead).
         experiment: Experiment sweeping σ.
         keys: Configuration keys; one line per combination of the keys other than σ.
 
