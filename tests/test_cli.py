@@ -17,7 +17,7 @@ from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 
 from mtjax.analysis.info import ExperimentInfo
-from mtjax.analysis.tables import DEFAULT_KEYS, present_keys, teacher_columns
+from mtjax.analysis.tables import CONFIG_KEYS, DEFAULT_KEYS, present_keys, teacher_columns
 from mtjax.cli import pipeline, report, sweep
 from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
 from mtjax.core.errors import ConfigError
@@ -37,9 +37,9 @@ TINY = [
 ]
 FILES = ["episodes.parquet", "runs.csv", "summary.csv", "stats.json", "report.md"]
 FILES += ["config.yaml", "meta.json"]
-EPISODE_COLS = [*DEFAULT_KEYS, "seed", "episode", "return", "success", "length", "advised"]
-RUN_COLS = [*DEFAULT_KEYS, "seed", "mean_return", "success_rate", "mean_length", "advised_share"]
-SUMMARY_COLS = [*DEFAULT_KEYS, "n_runs", "mean_return", "std_return", "success_rate"]
+EPISODE_COLS = [*CONFIG_KEYS, "seed", "episode", "return", "success", "length", "advised"]
+RUN_COLS = [*CONFIG_KEYS, "seed", "mean_return", "success_rate", "mean_length", "advised_share"]
+SUMMARY_COLS = [*CONFIG_KEYS, "n_runs", "mean_return", "std_return", "success_rate"]
 SUMMARY_COLS += ["std_success", "mean_length", "recovery_episodes"]
 
 

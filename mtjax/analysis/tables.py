@@ -17,16 +17,9 @@ from scipy import stats as sps
 
 from mtjax.engine.metrics import COUNTERS, share_column
 
-DEFAULT_KEYS: tuple[str, ...] = (
-    "experiment",
-    "rho",
-    "omega",
-    "sigma",
-    "drift_interval",
-    "budget",
-    "threshold",
-    "ask_threshold",
-)
+CONFIG_KEYS: tuple[str, ...] = ("experiment", "rho", "omega", "sigma", "drift_interval")
+STRATEGY_KEYS: tuple[str, ...] = ("budget", "threshold", "ask_threshold")  # where they were set
+DEFAULT_KEYS: tuple[str, ...] = CONFIG_KEYS + STRATEGY_KEYS
 ADVISED_PREFIX = "advised_T"
 SHARE_PREFIX = "share_T"
 
