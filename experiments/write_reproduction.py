@@ -4,6 +4,12 @@
     python -m mtjax.sweep +exp=ablation hydra.run.dir=outputs/ablation
     python experiments/write_reproduction.py outputs/paper outputs/ablation
 
+and its section "Beyond the paper" from the outputs of ``+exp=advising`` (in place, leaving the
+rest of the document as it is):
+
+    python -m mtjax.sweep +exp=advising hydra.run.dir=outputs/advising
+    python experiments/write_reproduction.py --advising outputs/advising
+
 Every number in the document comes from those outputs (runs.csv, meta.json, config.yaml) or from
 the mechanism runs this script does itself with ``mtjax.run_grid``; the paper's numbers come from
 ``mtjax/audit/data/claims.yaml``. Figures are copied to ``docs/figures/``.
@@ -254,10 +260,41 @@ def mechanism_section(seeds: int, episodes: int, lead_rows: list[str]) -> list[s
     ]
 
 
+BEYOND = "## Beyond the paper: advising strategies"
+ADVISING_FIGURES = ("advising_budget.png", "advising_spent.png", "advising_selection.png")
+
+
+def beyond_the_paper(advising: Path, figures: Path, commit: str = "") -> str:
+    """The section from ``+exp=advising``'s report, its figures copied to ``figures``."""
+    report = (advising / "report.md").read_text()
+    start = report.index("## Advising strategies")
+    body = report[start:].split("\n", 1)[1]
+    for name in ADVISING_FIGURES:
+        if (advising / "figures" / name).exists():
+            shutil.copy2(advising / "figures" / name, figures / name)
+    made = f" The outputs were produced by commit `{commit}`." if commit else ""
+    head = (
+        f"Generated from the outputs of `python -m mtjax.sweep +exp=advising` ({_wall(advising)})"
+        f'; the strategies are SPEC.md\'s "Advising strategies", their defaults and readings in '
+        f"docs/SPEC_READINGS.md.{made}"
+    )
+    return f"{BEYOND}\n\n{head}\n{body.rstrip()}\n"
+
+
+def replace_section(doc: str, heading: str, section: str) -> str:
+    """``doc`` with the level-2 section ``heading`` replaced by ``section`` (or appended)."""
+    if heading not in doc:
+        return doc.rstrip() + "\n\n" + section
+    before, rest = doc.split(heading, 1)
+    after = rest.split("\n## ", 1)
+    return before + section + ("\n## " + after[1] if len(after) > 1 else "")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("paper", type=Path, help="output dir of +exp=paper")
-    parser.add_argument("ablation", type=Path, help="output dir of +exp=ablation")
+    parser.add_argument("paper", type=Path, nargs="?", help="output dir of +exp=paper")
+    parser.add_argument("ablation", type=Path, nargs="?", help="output dir of +exp=ablation")
+    parser.add_argument("--advising", type=Path, help="output dir of +exp=advising")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "REPRODUCTION.md")
     parser.add_argument("--figures", type=Path, default=ROOT / "docs" / "figures")
     parser.add_argument(
@@ -266,7 +303,19 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=50, help="episodes, mechanism")
     parser.add_argument("--commit", default="", help="commit that produced the outputs")
     args = parser.parse_args()
-    write(args.paper, args.ablation, args.out, args.figures, args.seeds, args.episodes, args.commit)
+    if args.paper is not None:
+        write(
+            args.paper,
+            args.ablation,
+            args.out,
+            args.figures,
+            args.seeds,
+            args.episodes,
+            args.commit,
+        )
+    if args.advising is not None:
+        section = beyond_the_paper(args.advising, args.figures, args.commit)
+        args.out.write_text(replace_section(args.out.read_text(), BEYOND, section))
     print(args.out)
 
 
