@@ -82,33 +82,74 @@ def test_budget_figure_draws_the_table():
             assert line.get_xdata()[-1] == 1000.0  # ∞ drawn one decade past the largest budget
 
 
+def test_the_advising_experiment_is_five_strategies_by_four_settings():
+    from hydra import compose, initialize_config_dir
+
+    from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
+
+    register_schema()
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        specs = build_experiments(
+            compose("config", overrides=["+exp=advising"]), ("+exp=advising",)
+        )
+    assert len(specs) == 20
+    cells = {
+        (
+            s.base.advice.rule.name,
+            bool(s.constants["drift_interval"]),
+            s.axes["rho"][0],
+            s.axes["omega"][0],
+        )
+        for s in specs
+    }
+    assert len(cells) == 20
+    for s in specs:
+        assert s.axes["budget"] == [100.0, 500.0, 2000.0, 10000.0, INF]
+        assert [s.axes["rho"], s.axes["omega"]] in ([[0.8], [0.8]], [[1.0], [0.6]])
+        assert s.seeds == 50 and s.base.n_episodes == 1000
+
+
+THREE_PARTS = (
+    "parts=[{name:d-always,exp:drift,overrides:['advice.strategy=always']},"
+    "{name:d-mistake,exp:drift,overrides:['advice.strategy=mistake']},"
+    "{name:b-always,exp:bias,overrides:['advice.strategy=always']}]"
+)
+
+
 @pytest.mark.e2e
 @pytest.mark.slow
-def test_advising_study_runs_end_to_end(tmp_path):
+def test_advising_outputs_end_to_end(tmp_path):
+    """Three parts of the study (its composition is tested above) through the command line."""
     out = tmp_path / "adv"
     cmd = [
         sys.executable,
         "-m",
         "mtjax.sweep",
         "+exp=advising",
+        THREE_PARTS,
         "runs=smoke",
         "runs.seeds=2",
         "runs.episodes=12",
         "teachers.episodes=40",
+        "advice.rho=[1.0]",
+        "advice.omega=[0.8]",
+        "advice.budget=[30,inf]",
         f"hydra.run.dir={out}",
-        f"runs.compile_cache={tmp_path / 'cache'}",
     ]
     done = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ), timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     runs = pd.read_csv(out / "runs.csv")
-    assert set(runs["budget"]) == {100, 500, 2000, 10000, INF}
-    assert runs["experiment"].nunique() == 20 and "budget_spent_episode" in runs
+    assert set(runs["budget"]) == {30, INF}
+    assert set(runs["experiment"]) == {"d-always", "d-mistake", "b-always"}
+    spent = runs[runs["budget"] == 30]
+    assert (spent["advised"] <= 30).all() and "budget_spent_episode" in runs
     episodes = pd.read_parquet(out / "episodes.parquet", columns=["offered", "budget_left"])
     assert (episodes["budget_left"] >= 0).all()
     for name in ("advising_budget", "advising_spent", "advising_selection"):
         assert (out / "figures" / f"{name}.png").is_file()
     report = (out / "report.md").read_text()
     assert "## Advising strategies" in report and "### Against the literature" in report
+    assert "`mistake` against early advising (`always`) at equal finite budget" in report
 
 
 def test_a_strategy_that_does_not_exist_is_one_line_and_exit_2(tmp_path):

@@ -168,6 +168,8 @@ def _colours(strategies: Sequence[str]) -> dict[str, str]:
 
 def settings_first(frame: pd.DataFrame) -> pd.DataFrame:
     """``frame`` with drift settings before bias ones (as the paper shows them), stably."""
+    if frame.empty:
+        return frame
     rank = frame["where"].str.startswith("bias").astype(int)
     return frame.iloc[np.argsort(rank.to_numpy(), kind="stable")].reset_index(drop=True)
 

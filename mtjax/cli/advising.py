@@ -55,6 +55,8 @@ def _winners_table(winners: pd.DataFrame) -> list[str]:
 
 
 def _versus_table(diffs: pd.DataFrame) -> list[str]:
+    if diffs.empty:
+        return ["(no setting ran `always` beside another strategy)"]
     strategies = adv.ordered_strategies(diffs["strategy"])
     lines = [
         "| setting | budget | " + " | ".join(strategies) + " |",
@@ -71,6 +73,8 @@ def _versus_table(diffs: pd.DataFrame) -> list[str]:
 
 
 def _findings(diffs: pd.DataFrame) -> list[str]:
+    if diffs.empty:
+        return ["- not measurable here: no setting ran `always` beside another strategy."]
     finite = diffs[np.isfinite(diffs["budget"])]
     lines = []
     for s in CHALLENGERS:
