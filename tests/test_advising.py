@@ -65,9 +65,11 @@ def test_paired_differences_and_winners_find_the_planted_lead():
     assert (at_100["verdict"] == "better").all()
     np.testing.assert_allclose(at_100["difference"], 2.0, atol=0.2)
     assert (diffs[diffs["budget"] == INF]["verdict"] == "no difference").all()
-    winners = adv.winners(adv.budget_table(runs, PARTS, n_resamples=500))
+    winners = adv.winners(runs, PARTS, n_resamples=500)
     lead = winners[winners["budget"] == 100.0]
     assert (lead["winner"] == "mistake").all() and lead["clear"].all()
+    np.testing.assert_allclose(lead["lead"], 2.0, atol=0.2)
+    assert not winners[winners["budget"] == INF]["clear"].any()  # a tie is no lead
 
 
 def test_budget_figure_draws_the_table():

@@ -130,24 +130,32 @@ def paired_differences(
     return settings_first(pd.DataFrame(rows))
 
 
-def winners(table: pd.DataFrame) -> pd.DataFrame:
-    """The strategy of the highest mean return per setting and budget, and whether its CI
-    overlaps the runner-up's (then the lead is not resolved)."""
+def winners(
+    runs: pd.DataFrame, parts: Mapping[str, Part], n_resamples: int = 2000, seed: int = 0
+) -> pd.DataFrame:
+    """The strategy of the highest mean return per setting and budget, and whether its lead over
+    the runner-up is resolved: the 95% bootstrap CI of their paired difference excludes 0."""
+    runs = _labelled(runs, parts)
     rows = []
-    for (where, budget), group in table.groupby(["where", "budget"], sort=True):
-        ranked = group.sort_values("mean_return", ascending=False)
-        best, second = ranked.iloc[0], ranked.iloc[1] if len(ranked) > 1 else None
-        clear = second is None or best["ci_low"] > second["ci_high"]
+    for (where, budget), group in runs.groupby(["where", "budget"], sort=True):
+        by = group.pivot_table(index="seed", columns="strategy", values="mean_return")
+        ranked = by.mean().sort_values(ascending=False)
+        best = ranked.index[0]
+        second = ranked.index[1] if len(ranked) > 1 else None
+        low = high = np.nan
+        if second is not None:
+            low, high = _ci((by[best] - by[second]).dropna().to_numpy(float), seed, n_resamples)
         rows.append(
             {
                 "where": where,
                 "budget": budget,
-                "winner": best["strategy"],
-                "mean_return": best["mean_return"],
-                "ci_low": best["ci_low"],
-                "ci_high": best["ci_high"],
-                "runner_up": None if second is None else second["strategy"],
-                "clear": clear,
+                "winner": best,
+                "mean_return": ranked.iloc[0],
+                "runner_up": second,
+                "lead": np.nan if second is None else ranked.iloc[0] - ranked.iloc[1],
+                "lead_low": low,
+                "lead_high": high,
+                "clear": second is None or low > 0,
             }
         )
     return settings_first(pd.DataFrame(rows))

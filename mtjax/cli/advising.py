@@ -32,24 +32,20 @@ def _budget(b: float) -> str:
     return "∞" if not np.isfinite(b) else f"{b:,.0f}"
 
 
-def _ci(mean: float, low: float, high: float) -> str:
-    return f"{mean:.2f} [{low:.2f}, {high:.2f}]"
-
-
 def _signed(mean: float, low: float, high: float) -> str:
     return f"{mean:+.2f} [{low:+.2f}, {high:+.2f}]"
 
 
 def _winners_table(winners: pd.DataFrame) -> list[str]:
     lines = [
-        "| setting | budget | best strategy | mean return [95% CI] | runner-up | lead resolved |",
+        "| setting | budget | best strategy | its mean return | runner-up | lead [95% CI] |",
         "|---|---|---|---|---|---|",
     ]
     for r in winners.itertuples():
-        ci = _ci(r.mean_return, r.ci_low, r.ci_high)
-        clear = "yes" if r.clear else "no (CIs overlap)"
+        lead = _signed(r.lead, r.lead_low, r.lead_high) + ("" if r.clear else " (unresolved)")
         lines.append(
-            f"| {r.where} | {_budget(r.budget)} | {r.winner} | {ci} | {r.runner_up} | {clear} |"
+            f"| {r.where} | {_budget(r.budget)} | **{r.winner}** | {r.mean_return:.2f} | "
+            f"{r.runner_up} | {lead} |"
         )
     return lines
 
@@ -105,7 +101,7 @@ def advising_outputs(
         return "", []
     table = adv.budget_table(runs, parts, n_resamples=n_resamples)
     diffs = adv.paired_differences(runs, parts, n_resamples=n_resamples)
-    winners = adv.winners(table)
+    winners = adv.winners(runs, parts, n_resamples=n_resamples)
     budgets = sorted(table["budget"].unique())
     shown = [b for b in budgets if b > 0][:: max(1, len(budgets) // 3)][:3]
     figures = outdir / "figures"
