@@ -148,13 +148,18 @@ def train_agents(goals, profiles, starts, eps0, episodes, seeds):
 
 
 @njit(parallel=True, cache=True)
-def students(teacher_q, similarity, goals, teacher_goals, profiles, rho, omega, sigma, seeds, n_ep):
+def students(
+    teacher_q, similarity, goals, teacher_goals, profiles, rho, omega, sigma, seeds, n_ep, order
+):
     """Every run of a study, in parallel over runs.
 
     Run ``i`` learns from ``teacher_q[i % len(teacher_q)]`` (one shared set, or one per run)
     with availability ``rho[i]``, accuracy ``omega[i]`` and goal noise ``sigma[i]``. Episode
     ``e``'s goal is ``goals[(e // TAU) % len(goals)]`` (one goal: no drift). ``similarity``
     selects by goal similarity, else by cumulative reward under the teachers' ``profiles``.
+    ``prange`` hands each thread a contiguous block of iterations, and a run's length depends on
+    its configuration, so iteration ``j`` runs run ``order[j]``, a shuffle that balances the
+    blocks; a run's records do not depend on the order (each run reseeds and has its own rows).
     Returns per-episode return, success, length and advised steps per teacher (a tuple: a
     compiled function's dict holds one type).
     """
@@ -163,7 +168,8 @@ def students(teacher_q, similarity, goals, teacher_goals, profiles, rho, omega, 
     success = np.zeros((n, n_ep), np.bool_)
     length = np.zeros((n, n_ep), np.int32)
     advised = np.zeros((n, n_ep, k), np.int32)
-    for i in prange(n):
+    for j in prange(n):
+        i = order[j]
         np.random.seed(seeds[i])
         tq = teacher_q[i % teacher_q.shape[0]]
         q = np.zeros((S, A))
@@ -253,6 +259,7 @@ def study(experiment, teacher_q, rho, omega, sigma=None, *, seed=0, episodes=100
         sigma,
         run_seeds(seed, STUDENTS, len(rho)),
         episodes,
+        np.random.default_rng(0).permutation(len(rho)),
     )
     return dict(zip(("return", "success", "length", "advised"), out, strict=True))
 
