@@ -5,7 +5,11 @@ environment steps per second (the sum of episode lengths: steps after an episode
 counted) and peak memory (the peak resident set size of a fresh process that ran only that
 study), once per device count; then the plain per-step NumPy loop (``benchmarks/numpy_loop.py``)
 on runs of each experiment, one per configuration of its grid (at most ``--numpy-runs``), and
-the ratio of the two per run and per real step, all in this one invocation.
+the ratio of the two per run and per real step; then the Numba peer (``benchmarks/numba_loop.py``,
+the loop a researcher who cares about speed would write) on the whole drift and bias studies, on
+each ``--threads`` count, with mtjax's speed-up over it per study, per real step and per real step
+per core, all in this one invocation. Numba is optional (``pip install -e ".[numba]"``); without
+it the benchmark says so in one line and goes on.
 
 ``python -m benchmarks --stream 100000`` instead runs the drift grid with 100,000 runs (4,000
 seeds per configuration) through ``mtjax.stream_grid``, block by block to Parquet files, and
@@ -15,6 +19,7 @@ prints its wall time, steps per second, disk use and peak memory (bounded by one
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import platform
@@ -28,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 STUDIES = ("drift", "bias", "paper")
+NUMBA_STUDIES = ("drift", "bias")  # the studies the Numba peer implements
 ROOT = Path(__file__).resolve().parents[1]  # the checkout: ``python -m benchmarks`` runs here
 
 
@@ -90,6 +96,110 @@ def measure(study: str, devices: int, seeds: int, episodes: int) -> dict:
     ]
     done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True, cwd=ROOT)
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def numba_child(study: str, threads: list[int], seeds: int, episodes: int) -> dict:
+    """The Numba peer's whole ``study`` in this (fresh) process, at each thread count.
+
+    The grid, seeds per configuration and teacher episodes are the mtjax study's (``_specs``),
+    the teachers shared by all runs as there. Compile time is the first call of each kernel (the
+    teacher trainer, then the students, on one episode; Numba compiles once whatever the thread
+    count); run time is a later call on the whole study. ``measure_numba`` points Numba's cache
+    at a new directory, so the compile is cold as in a researcher's first run.
+    """
+    import numba
+
+    from benchmarks import numba_loop as nl
+
+    spec = _specs(study, seeds, episodes)[0]
+    grid = itertools.product(spec.axes["rho"], spec.axes["omega"], spec.axes["sigma"])
+    rho, omega, sigma = (np.repeat(axis, spec.seeds) for axis in np.array(list(grid)).T)
+    start = time.perf_counter()
+    teacher_q = nl.train_teachers(study, 0, 1)
+    nl.study(study, teacher_q, rho[:1], omega[:1], sigma[:1], episodes=1)
+    out = {"compile_s": time.perf_counter() - start, "runs": len(rho), "by_threads": {}}
+    start = time.perf_counter()
+    teacher_q = nl.train_teachers(study, 0, spec.teacher_episodes)
+    out["teacher_s"] = time.perf_counter() - start
+    for n in threads:
+        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+        start = time.perf_counter()
+        r = nl.study(study, teacher_q, rho, omega, sigma, episodes=episodes)
+        out["by_threads"][numba.get_num_threads()] = {
+            "run_s": time.perf_counter() - start,
+            "episodes": r["length"].size,
+            "steps": int(r["length"].sum()),
+        }
+    out["numba"] = numba.__version__
+    return out
+
+
+def measure_numba(study: str, threads: list[int], seeds: int, episodes: int) -> dict:
+    """:func:`numba_child` in a subprocess with a cold Numba cache in a temporary directory."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        env.pop("NUMBA_NUM_THREADS", None)
+        cmd = [sys.executable, "-m", "benchmarks", "--numba-child", study, "--threads"]
+        cmd += [str(n) for n in threads] + ["--seeds", str(seeds), "--episodes", str(episodes)]
+        done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True, cwd=ROOT)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def have_numba() -> bool:
+    """Whether the optional Numba peer can run here (``pip install -e ".[numba]"``)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def numba_peer(args, rows: dict, measure=measure_numba) -> None:
+    """Times the Numba peer on the drift and bias studies and prints mtjax's speed-up over it.
+
+    Ratios are the peer's time over mtjax's (> 1: mtjax is faster): per study (run time, compile
+    and teachers excluded), per real step, and per real step per core (the time of a step times
+    the threads or devices that ran it). Each mtjax device count is set beside each thread count.
+    """
+    studies = [s for s in args.studies if s in NUMBA_STUDIES]
+    if not studies:
+        return
+    if not have_numba():
+        print('\nNumba peer: skipped, numba is not installed (pip install -e ".[numba]").')
+        return
+    measured = {s: measure(s, args.threads, args.seeds, args.episodes) for s in studies}
+    version = next(iter(measured.values()))["numba"]
+    print(
+        f"\nNumba peer (benchmarks/numba_loop.py, Numba {version}), the whole study in a fresh "
+        "process, cold compile cache:"
+    )
+    print(
+        f"{'study':<7} {'thr':>3} {'runs':>6} {'teach s':>8} {'compile s':>9} {'run s':>7} "
+        f"{'episodes/s':>11} {'steps/s':>11} {'ns/step/core':>12}"
+    )
+    for study, m in measured.items():
+        for n, t in m["by_threads"].items():
+            print(
+                f"{study:<7} {n:>3} {m['runs']:>6} {m['teacher_s']:>8.2f} {m['compile_s']:>9.2f} "
+                f"{t['run_s']:>7.2f} {t['episodes'] / t['run_s']:>11,.0f} "
+                f"{t['steps'] / t['run_s']:>11,.0f} {t['run_s'] * int(n) / t['steps'] * 1e9:>12.1f}"
+            )
+    print("\nmtjax against the Numba peer (peer time / mtjax time; > 1: mtjax is faster):")
+    print(
+        f"{'study':<7} {'dev':>3} {'thr':>3} {'per study':>9} {'per step':>9} {'per step·core':>13}"
+    )
+    for study, m in measured.items():
+        for d in dict.fromkeys(args.devices):
+            jx = rows[study, d]
+            jx_step = jx["run_s"] / jx["steps"]
+            for n, t in m["by_threads"].items():
+                nb_step = t["run_s"] / t["steps"]
+                per_core = nb_step * int(n) / (jx_step * jx["devices"])
+                print(
+                    f"{study:<7} {jx['devices']:>3} {n:>3} {t['run_s'] / jx['run_s']:>8.2f}× "
+                    f"{nb_step / jx_step:>8.2f}× {per_core:>12.2f}×",
+                    flush=True,
+                )
 
 
 def spread(n: int, runs: int, rng: np.random.Generator) -> np.ndarray:
@@ -207,7 +317,15 @@ def main(argv=None) -> None:
         "--numpy-runs", type=int, default=25, help="NumPy-loop runs per experiment (drift grid: 25)"
     )
     ap.add_argument("--studies", nargs="+", default=list(STUDIES), choices=STUDIES)
+    ap.add_argument(
+        "--threads",
+        type=int,
+        nargs="+",
+        default=[os.cpu_count() or 1, 1],
+        help="thread counts of the Numba peer (drift and bias)",
+    )
     ap.add_argument("--child", choices=STUDIES, help=argparse.SUPPRESS)
+    ap.add_argument("--numba-child", choices=NUMBA_STUDIES, help=argparse.SUPPRESS)
     ap.add_argument(
         "--stream", type=int, metavar="RUNS", help="only stream a drift grid of RUNS runs to disk"
     )
@@ -221,6 +339,9 @@ def main(argv=None) -> None:
         args.seeds, args.episodes = 5, 200
     if args.child:
         print(json.dumps(child(args.child, args.devices[0], args.seeds, args.episodes)))
+        return
+    if args.numba_child:
+        print(json.dumps(numba_child(args.numba_child, args.threads, args.seeds, args.episodes)))
         return
     print(f"machine: {machine()}")
     print(f"scale: {args.seeds} seeds per configuration × {args.episodes} episodes\n")
@@ -262,6 +383,7 @@ def main(argv=None) -> None:
                 f"{np_step / jx_step:>7.0f}×",
                 flush=True,
             )
+    numba_peer(args, rows)
 
 
 if __name__ == "__main__":

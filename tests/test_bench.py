@@ -1,10 +1,15 @@
-"""The benchmark's NumPy sample covers the grid it is compared with."""
+"""The benchmark's NumPy sample covers the grid it is compared with; its Numba peer's table
+(and the line in its place without numba)."""
 
 from __future__ import annotations
+
+import argparse
+import sys
 
 import numpy as np
 import pytest
 
+from benchmarks import bench
 from benchmarks.bench import spread
 
 
@@ -15,3 +20,37 @@ def test_spread_visits_configurations_evenly(n, runs):
     assert picks.shape == (runs,)
     assert counts.max() - counts.min() <= 1  # no configuration twice before all once
     assert counts.sum() == runs and counts.max() == -(-runs // n)
+
+
+def _args(**kw):
+    defaults = dict(studies=["drift", "bias", "paper"], threads=[2, 1], devices=[1, 2])
+    return argparse.Namespace(**{**defaults, "seeds": 5, "episodes": 200, **kw})
+
+
+def test_numba_peer_without_numba_says_so_in_one_line_and_goes_on(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "numba", None)  # ``import numba`` raises ImportError
+    assert not bench.have_numba()
+
+    def measure(*_):
+        raise AssertionError("the peer must not run without numba")
+
+    bench.numba_peer(_args(), rows={}, measure=measure)
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines == ['Numba peer: skipped, numba is not installed (pip install -e ".[numba]").']
+
+
+def test_numba_peer_ratios(monkeypatch, capsys):
+    """Per study, per real step and per step per core, peer over mtjax, for each pairing."""
+    monkeypatch.setattr(bench, "have_numba", lambda: True)
+    by_threads = {"2": dict(run_s=2.0, episodes=1000, steps=40_000)}
+    by_threads["1"] = dict(run_s=4.0, episodes=1000, steps=40_000)
+    peer = dict(numba="0.0", runs=5, teacher_s=0.1, compile_s=6.0, by_threads=by_threads)
+    rows = {("drift", 2): dict(run_s=4.0, steps=20_000, devices=2)}
+    bench.numba_peer(_args(studies=["drift"], devices=[2]), rows, measure=lambda *_: peer)
+    out = capsys.readouterr().out.splitlines()
+    assert "Numba 0.0" in out[1]
+    # 2 threads: per study 2/4; per step (2/40k)/(4/20k) = 0.25; per core the same (2 vs 2)
+    assert out[-2].split() == ["drift", "2", "2", "0.50×", "0.25×", "0.25×"]
+    # 1 thread: per study 4/4; per step 0.5; per core 0.5 · 1/2
+    assert out[-1].split() == ["drift", "2", "1", "1.00×", "0.50×", "0.25×"]
+    assert bench.numba_peer(_args(studies=["paper"]), rows, measure=None) is None  # no peer
