@@ -100,8 +100,15 @@ def reward(s_next, goal, t, profile):
 
 @njit(cache=True)
 def learn(q, s, a, r, s_next, done):
-    """The Q-learning update; ``done`` episodes (goal or time-out) do not bootstrap."""
-    target = r if done else r + GAMMA * q[s_next].max()
+    """The Q-learning update; ``done`` episodes (goal or time-out) do not bootstrap.
+
+    The max over the next row is a loop: ``q[s_next].max()`` on a 4-element view made a whole
+    step ~1.4x slower (measured: 92 against 66 ns per drift step on one thread).
+    """
+    best = q[s_next, 0]
+    for b in range(1, A):
+        best = max(best, q[s_next, b])
+    target = r if done else r + GAMMA * best
     q[s, a] += ALPHA * (target - q[s, a])
 
 
@@ -178,9 +185,14 @@ def students(
             goal = goals[(e // TAU) % goals.shape[0]]
             eps = max(EPS_FINAL, EPS0 * DECAY**e)
             s = random_start(goal)
+            exact = nearest(teacher_goals, goal, 0.0)  # the nearest teacher at σ = 0, per episode
             for t in range(MAX_STEPS):
-                # cumulative reward: np.argmax is the first maximum, ties to the lowest index
-                chosen = nearest(teacher_goals, goal, sigma[i]) if similarity else np.argmax(scores)
+                if not similarity:
+                    chosen = np.argmax(scores)  # the first maximum: ties to the lowest index
+                elif sigma[i] > 0.0:
+                    chosen = nearest(teacher_goals, goal, sigma[i])  # a new perceived goal
+                else:
+                    chosen = exact
                 consulted = np.random.random() < rho[i]
                 if consulted:
                     a = pick(tq[chosen, s], np.random.random() >= omega[i])  # wrong: argmin
