@@ -84,22 +84,25 @@ def test_engine_and_numba_peer_agree(experiment):
         assert abs(b[c, :, 3].mean() - rho) < Z * np.sqrt(rho * (1 - rho) / steps) + 1e-9
 
 
-def test_numba_peer_is_deterministic_across_thread_counts():
+@pytest.mark.parametrize(("experiment", "sigma"), [("bias", 0.0), ("drift", 0.0), ("drift", 0.5)])
+def test_numba_peer_is_deterministic_across_thread_counts(experiment, sigma):
     threads = min(2, numba.config.NUMBA_NUM_THREADS)
-    teacher_q = numba_loop.train_teachers("bias", 3, 50)
+    teacher_q = numba_loop.train_teachers(experiment, 3, 50)
     rho = np.linspace(0.2, 1.0, 6)
+
+    def study(rho):
+        return numba_loop.study(experiment, teacher_q, rho, 0.8, sigma, seed=3, episodes=30)
+
     results = []
     for n in dict.fromkeys((1, threads)):
         numba.set_num_threads(n)
         try:
-            results.append(numba_loop.study("bias", teacher_q, rho, 0.8, seed=3, episodes=30))
+            results.append(study(rho))
         finally:
             numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-    again = numba_loop.study("bias", teacher_q, rho, 0.8, seed=3, episodes=30)
-    for out in [*results[1:], again]:
+    for out in [*results[1:], study(rho)]:
         for k, v in results[0].items():
             np.testing.assert_array_equal(v, out[k], err_msg=k)
     # a run's stream is its own: the first three runs alone give the same records
-    alone = numba_loop.study("bias", teacher_q, rho[:3], 0.8, seed=3, episodes=30)
-    for k, v in alone.items():
+    for k, v in study(rho[:3]).items():
         np.testing.assert_array_equal(v, results[0][k][:3], err_msg=k)
