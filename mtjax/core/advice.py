@@ -228,6 +228,9 @@ class AdviceParams:
     threshold: Array = np.float32(THRESHOLD)  # () float32 t, teacher importance
     ask_threshold: Array = np.float32(ASK_THRESHOLD)  # () float32 t_S, student uncertainty
     sigma_per_episode: bool = static_field(False)  # True: one offset per episode, not per step
+    # False where no run of a compiled batch has a finite budget: the executor sets it so the
+    # step loop skips the budget check (a few percent of a step) when nothing can run out
+    budgeted: bool = static_field(True)
     rule: Advice = static_field(OMEGA)  # what a consulted teacher advises
     extra: Any = ()  # a user rule's own numbers: a dict of () float32 leaves (sweep axes)
 

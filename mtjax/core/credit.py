@@ -86,17 +86,26 @@ def spent(ledger: Array) -> Array:
     return total
 
 
-def book(ledger: Array, teacher: Array, amount: Array, booked: Array, advised: Array) -> Array:
-    """Credits ``amount`` to ``teacher`` where ``booked``, and counts an advised step.
+def book(
+    ledger: Array, teacher: Array, amount: Array, booked: Array, tallies: tuple[Array, ...]
+) -> Array:
+    """Credits ``amount`` to ``teacher`` where ``booked``, and counts the step in its tallies.
+
+    ``tallies`` are () bools for the ledger's columns from the fourth on: first whether the step
+    was advised, then any further counts the ledger keeps (the engine keeps its per-episode
+    counters there, so counting a step costs no more than booking it).
 
     One scatter of one row at the teacher's index rather than a select over all teachers: the
     amount is then computed once, not once per teacher (XLA on CPU recomputes a fused chain per
     element of each consumer).
     """
-    index = jnp.where(booked | advised, teacher, ledger.shape[0])  # out of range: dropped
+    touched = booked
+    for flag in tallies:
+        touched = touched | flag
+    index = jnp.where(touched, teacher, ledger.shape[0])  # out of range: dropped
     zero = jnp.float32(0.0)
     credited = [jnp.where(booked, x, zero) for x in (amount, jnp.float32(1.0), amount * amount)]
-    row = jnp.stack([*credited, advised.astype(jnp.float32)])
+    row = jnp.stack([*credited, *(flag.astype(jnp.float32) for flag in tallies)])
     return ledger.at[index].add(row, mode="drop")
 
 
@@ -105,4 +114,4 @@ def credit(
 ) -> Scores:
     """Adds ``reward`` to ``teacher``'s scores where ``apply``, and counts an advised step
     where ``advised`` (:func:`book`)."""
-    return scores_of(book(ledger_of(scores), teacher, reward, apply, jnp.asarray(advised)))
+    return scores_of(book(ledger_of(scores), teacher, reward, apply, (jnp.asarray(advised),)))

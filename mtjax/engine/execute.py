@@ -18,7 +18,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mtjax.core.teachers import Teachers
-from mtjax.core.types import PRNGKey
+from mtjax.core.types import PRNGKey, replace
 from mtjax.engine.rollout import (
     EpisodeMetrics,
     RunParams,
@@ -312,6 +312,8 @@ def run_block(
     lay = layout(n_runs, n_devices, group or n_runs)
     place = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.order), tree)  # noqa: E731
     unplace = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.positions), tree)  # noqa: E731
+    budgeted = bool(np.isfinite(np.asarray(params.advice.budget)).any())
+    params = replace(params, advice=replace(params.advice, budgeted=budgeted))
     goal_noise = goal_noise_needed(params, teachers) and bool(
         np.any(np.asarray(params.advice.sigma))
     )

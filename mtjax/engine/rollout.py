@@ -80,18 +80,18 @@ class Play(NamedTuple):
     """A run in the middle of a stretch of episodes: the carry of the step loop."""
 
     q: Array  # (n_states, n_actions) float32 the learner's table
-    ledger: Array  # (n_teachers, 4) float32 per teacher: C_i, n_i, Σ r², advised this stretch
+    ledger: Array  # (n_teachers, 4 + len(COUNTERS)) float32 per teacher: C_i, n_i, Σ r², advised
+    # steps of the run, then each counter's steps of this stretch
     ep: Array  # () int32 row of the episode table being played; n when the stretch is done
     pos: Array  # () int32 state index
     row: Array  # (n_actions,) float32 Q[pos], kept up to date so a step need not look it up
     t: Array  # () int32 steps taken in this episode
     ret: Array  # () float32 return so far
-    counts: Array  # (len(COUNTERS),) int32 this episode's counts so far
     now: Array  # (TABLE_WORDS,) uint32 the episode table's row of this episode
     u: Array  # (len(plan.offset),) float32 this step's uniforms, those uniform_plan draws
     z: tuple[Array, Array]  # () float32 this step's perceived-goal offset (row, col)
-    out: Array  # (n, 3 + len(COUNTERS)) uint32 return (float bits), success, length, counts
-    books: Array  # (n, n_teachers, 4) float32 the ledger when each finished episode ended
+    out: Array  # (n, 3) uint32 return (float bits), success and length of finished episodes
+    books: Array  # (n, n_teachers, 4 + len(COUNTERS)) float32 the ledger when each ended
 
 
 def init_state(params: RunParams, n_teachers: int) -> RunState:
@@ -192,18 +192,17 @@ def play_init(
     u, z = _draws(now, t, params, teachers, goal_noise)
     return Play(
         q=state.q,
-        ledger=ledger_of(state.scores),
+        ledger=jnp.pad(ledger_of(state.scores), ((0, 0), (0, len(COUNTERS)))),
         ep=jnp.int32(0),
         pos=now[START].astype(jnp.int32),
         row=state.q[now[START].astype(jnp.int32)],
         t=t,
         ret=jnp.float32(0.0),
-        counts=jnp.zeros((len(COUNTERS),), jnp.int32),
         now=now,
         u=u,
         z=z,
-        out=jnp.zeros((n, 3 + len(COUNTERS)), jnp.uint32),
-        books=jnp.zeros((n, n_teachers, 4), jnp.float32),
+        out=jnp.zeros((n, 3), jnp.uint32),
+        books=jnp.zeros((n, n_teachers, 4 + len(COUNTERS)), jnp.float32),
     )
 
 
@@ -303,7 +302,9 @@ def play_result(c: Play, start: Play) -> tuple[RunState, EpisodeMetrics]:
             jnp.int32
         ),
         scores=c.books[:, :, 0],
-        counts=c.out[:, 3:].astype(jnp.int32),
+        counts=jnp.diff(c.books[:, :, 4:], axis=0, prepend=start.ledger[None, :, 4:])
+        .sum(axis=1)
+        .astype(jnp.int32),
     )
     return RunState(q=c.q, scores=scores_of(c.ledger)), metrics
 
@@ -359,7 +360,7 @@ def decide(c: Play, teacher: Array, params: RunParams, teachers, lookup) -> Deci
     rule = params.advice.rule
     inputs = AdviceInputs(summary, q_s, own)
     advice = rule.advise(params.advice, inputs, _taken(c, plan.advice), agent.random_ties)
-    funded = spent(c.ledger) < params.advice.budget
+    funded = spent(c.ledger) < params.advice.budget if params.advice.budgeted else True
     consulted = advice.offered & (c.u[plan.consult] < params.advice.rho) & funded
     asked = (advice.offered if advice.asked is None else advice.asked) & funded
     action = jnp.where(consulted, advice.action, own)
@@ -400,18 +401,19 @@ def advance(
     q = c.q.at[c.pos, d.action].set(value)
     stay = pos == c.pos
     row = jnp.where(stay & (jnp.arange(row.shape[0]) == d.action), value, row)
-    ledger, counts = c.ledger, c.counts
+    ledger = c.ledger
     if teachers is not None:
         inputs = CreditInputs(e.r_teacher, e.reward, d.consulted)
         amount, booked = params.selection.credit.amount(inputs)
-        ledger = book(ledger, d.teacher, amount, active & booked, active & d.consulted)
         facts = StepFacts(advised=d.consulted, offered=d.offered, wrong=d.wrong)
-        step_counts = [counter.count(facts) & active for counter in COUNTERS]
-        counts = counts + jnp.stack(step_counts).astype(jnp.int32)
+        tallies = (d.consulted, *(counter.count(facts) for counter in COUNTERS))
+        ledger = book(
+            ledger, d.teacher, amount, active & booked, tuple(active & f for f in tallies)
+        )
     ret = c.ret + e.reward
     success = e.pos == c.now[GOAL_CELL].astype(jnp.int32)
     slot = jnp.where(active & ended, c.ep, n)  # out of range: dropped
-    out = c.out.at[slot].set(_episode_record(ret, success, e.t, counts), mode="drop")
+    out = c.out.at[slot].set(_episode_record(ret, success, e.t), mode="drop")
     books = c.books.at[slot].set(ledger, mode="drop") if teachers is not None else c.books
     keep = lambda new, old: jnp.where(active, new, old)  # noqa: E731
     zero = lambda x: jnp.where(restart, jnp.zeros_like(x), x)  # noqa: E731
@@ -425,7 +427,6 @@ def advance(
         row=row,
         t=t,
         ret=zero(keep(ret, c.ret)),
-        counts=zero(counts),
         now=now,
         u=u,
         z=z,
@@ -481,11 +482,10 @@ def fence(x: Array, one: Array) -> Array:
     return jax.lax.div(x, one)
 
 
-def _episode_record(ret: Array, success: Array, length: Array, counts: Array) -> Array:
-    """(3 + len(COUNTERS),) uint32 an episode's return (float bits), success, length, counts."""
+def _episode_record(ret: Array, success: Array, length: Array) -> Array:
+    """(3,) uint32 an episode's return (float bits), success and length."""
     bits = jax.lax.bitcast_convert_type(ret, jnp.uint32)
-    head = jnp.stack([bits, success.astype(jnp.uint32), length.astype(jnp.uint32)])
-    return jnp.concatenate([head, counts.astype(jnp.uint32)])
+    return jnp.stack([bits, success.astype(jnp.uint32), length.astype(jnp.uint32)])
 
 
 def goal_noise_needed(params: RunParams, teachers: Teachers | None) -> bool:
