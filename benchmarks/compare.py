@@ -33,7 +33,9 @@ def child(checkout: Path, study: str, devices: int, seeds: int, episodes: int) -
     args = ["--child", study, "--devices", str(devices)]
     args += ["--seeds", str(seeds), "--episodes", str(episodes)]
     cmd = [sys.executable, "-m", _module(checkout), *args]
-    done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True, cwd=checkout)
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=checkout)
+    if done.returncode != 0:
+        raise SystemExit(f"{checkout}: the benchmark child failed:\n{done.stderr[-2000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
