@@ -30,4 +30,4 @@ def test_ci_runs_exactly_the_readme_test_command():
     assert test_command in ci_lines
     # pytest ends the command under `set -e`, so its exit status is CI's: 5 (no test collected)
     # fails CI as any failure does
-    assert "set -euo pipefail" in ci_lines and test_command.endswith("python -m pytest -q")
+    assert "set -euo pipefail" in ci_lines and test_command.endswith("python -m pytest -q -n 2")
