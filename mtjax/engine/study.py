@@ -107,14 +107,19 @@ def run_grid(
         block,
         disk_at=checkpoint,
     )
-    store = None if checkpoint is None else Checkpoint(checkpoint, grid.fingerprint, fresh=fresh)
-    blocks: list[Block] = []
-    with store or nullcontext():  # holds the checkpoint's lock while the grid runs
-        execute(
-            grid, blocks.append, devices=devices, progress=progress, store=store, on_chunk=on_chunk
-        )
+    blocks = _blocks(grid, checkpoint, fresh, devices=devices, progress=progress, on_chunk=on_chunk)
     budget = np.asarray(grid.params.advice.budget)
     return _result(grid.configs, seeds, blocks, _names(teachers), budget)
+
+
+def _blocks(grid: Prepared, checkpoint, fresh: bool, **execute_kwargs) -> list[Block]:
+    """Every block :func:`execute` runs of ``grid``, checkpointed in ``checkpoint`` (or not),
+    holding the checkpoint's lock while they run."""
+    store = None if checkpoint is None else Checkpoint(checkpoint, grid.fingerprint, fresh=fresh)
+    blocks: list[Block] = []
+    with store or nullcontext():
+        execute(grid, blocks.append, store=store, **execute_kwargs)
+    return blocks
 
 
 class Shard(NamedTuple):
@@ -222,11 +227,8 @@ def run_shard(
         block,
         disk_at=checkpoint,
     )
-    store = None if checkpoint is None else Checkpoint(checkpoint, grid.fingerprint, fresh=fresh)
-    blocks: list[Block] = []
     skip = lambda b: not shard.owns(b)  # noqa: E731
-    with store or nullcontext():  # holds the checkpoint's lock while the share runs
-        execute(grid, blocks.append, devices=devices, progress=progress, store=store, skip=skip)
+    blocks = _blocks(grid, checkpoint, fresh, devices=devices, progress=progress, skip=skip)
     metrics = jax.tree.map(lambda *xs: np.concatenate(xs), *(b.metrics for b in blocks))
     runs = np.concatenate([np.arange(b.runs.start, b.runs.stop) for b in blocks])
     budget = np.asarray(grid.params.advice.budget)[runs]
