@@ -33,16 +33,24 @@ class Part(NamedTuple):
     setting: str  # the experiment it ran under, e.g. "drift" or "bias"
 
 
+def _tagged(frame: pd.DataFrame, parts: Mapping[str, Part]) -> pd.DataFrame:
+    """The rows of the study's parts, with their ``strategy`` and ``setting``."""
+    frame = frame[frame["experiment"].isin(list(parts))]
+    return frame.assign(
+        strategy=frame["experiment"].map(lambda e: parts[e].strategy),
+        setting=frame["experiment"].map(lambda e: parts[e].setting),
+    )
+
+
+def _with_where(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` with ``where``, its setting's label, e.g. ``drift ρ=0.8 ω=0.8``."""
+    cells = zip(frame["setting"], frame["rho"], frame["omega"], strict=True)
+    return frame.assign(where=[f"{s} ρ={r:g} ω={o:g}" for s, r, o in cells])
+
+
 def _labelled(runs: pd.DataFrame, parts: Mapping[str, Part]) -> pd.DataFrame:
-    """``runs`` of the study's parts with ``strategy`` and ``setting`` columns added."""
-    runs = runs[runs["experiment"].isin(list(parts))].copy()
-    runs["strategy"] = runs["experiment"].map(lambda e: parts[e].strategy)
-    runs["setting"] = runs["experiment"].map(lambda e: parts[e].setting)
-    runs["where"] = [
-        f"{s} ρ={r:g} ω={o:g}"
-        for s, r, o in zip(runs["setting"], runs["rho"], runs["omega"], strict=True)
-    ]
-    return runs
+    """``runs`` of the study's parts with ``strategy``, ``setting`` and ``where`` columns."""
+    return _with_where(_tagged(runs, parts))
 
 
 def _ci(values: np.ndarray, seed: int, n_resamples: int) -> tuple[float, float]:
@@ -216,20 +224,12 @@ def budget_figure(table: pd.DataFrame) -> Figure:
 
 def spent_curves(episodes: pd.DataFrame, parts: Mapping[str, Part]) -> pd.DataFrame:
     """Mean advised steps spent so far by each episode's end, by setting, strategy, budget."""
-    frame = episodes[episodes["experiment"].isin(list(parts))]
-    frame = frame.assign(
-        strategy=frame["experiment"].map(lambda e: parts[e].strategy),
-        setting=frame["experiment"].map(lambda e: parts[e].setting),
-    )
+    frame = _tagged(episodes, parts)
     keys = ["setting", "rho", "omega", "strategy", "budget", "seed"]
     frame = frame.sort_values([*keys, "episode"])
     frame = frame.assign(spent=frame.groupby(keys, sort=False)["advised"].cumsum())
     curves = frame.groupby([*keys[:-1], "episode"], sort=True)["spent"].mean().reset_index()
-    curves["where"] = [
-        f"{s} ρ={r:g} ω={o:g}"
-        for s, r, o in zip(curves["setting"], curves["rho"], curves["omega"], strict=True)
-    ]
-    return curves
+    return _with_where(curves)  # labelled after averaging: one label per curve point
 
 
 def spent_figure(curves: pd.DataFrame, budgets: Sequence[float]) -> Figure:
