@@ -31,6 +31,7 @@ from mtjax.engine.rollout import (
     EpisodeMetrics,
     RunParams,
     RunState,
+    UniformPlan,
     draw_noise,
     episode_goal,
     goal_noise_needed,
@@ -52,16 +53,17 @@ class Walk(NamedTuple):
     counts: Array  # (len(COUNTERS),) int32 the counters so far
 
 
-def _rule_uniforms(noise_row: Array, extra_row: Array, params: RunParams, positions) -> Array:
+def _rule_uniforms(
+    noise_row: Array, extra_row: Array, plan: UniformPlan, positions, steps: int
+) -> Array:
     """The uniforms at ``positions`` of the step's plan, from the bulk-drawn block and extras."""
-    plan = uniform_plan(params, True)
     values = []
     for k in positions:
         stride, offset = plan.stride[k], plan.offset[k]
         if stride == N_UNIFORMS:  # a column of the block
             values.append(noise_row[offset])
         else:  # after the block: extra uniform j of this step
-            values.append(extra_row[offset - params.env.max_steps * N_UNIFORMS])
+            values.append(extra_row[offset - steps * N_UNIFORMS])
     return jnp.stack(values) if values else jnp.zeros((0,), jnp.float32)
 
 
@@ -96,11 +98,11 @@ def reference_episode(
         scores, advised, counts = c.scores, c.advised, c.counts
         if teachers is not None:
             seen = perceived_goal(env.goal, adv.sigma, z)
-            u_sel = _rule_uniforms(u, extra, params, plan.selection)
+            u_sel = _rule_uniforms(u, extra, plan, plan.selection, env.max_steps)
             idx = select(sel, c.scores, seen, teachers.goal, u_sel)
             row = teachers.q[idx, c.pos]
             inputs = AdviceInputs(adv.rule.prepare(row), q_s, action)
-            u_adv = _rule_uniforms(u, extra, params, plan.advice)
+            u_adv = _rule_uniforms(u, extra, plan, plan.advice, env.max_steps)
             advice = adv.rule.advise(adv, inputs, u_adv, agent.random_ties)
             funded = jnp.sum(c.scores.advised) < adv.budget
             consulted = advice.offered & (u[CONSULT] < adv.rho) & funded
