@@ -56,9 +56,10 @@ def _specs(study: str, seeds: int, episodes: int):
 
 def child(study: str, devices: int, seeds: int, episodes: int) -> dict:
     """Runs one study in this (fresh) process and measures it."""
-    from mtjax.engine.devices import use_cpu_cores
+    from mtjax.engine.devices import use_cpu_cores, whole_loops
 
     use_cpu_cores(devices)
+    whole_loops()
     import jax
 
     from mtjax.cli.pipeline import run_experiment
@@ -272,9 +273,10 @@ def stream(runs: int, out: str, block: int, episodes: int) -> dict:
     the wall time, the real steps, the block files and the peak RSS, which one block bounds
     whatever ``runs`` is. A second call with the same ``out`` resumes.
     """
-    from mtjax.engine.devices import use_cpu_cores
+    from mtjax.engine.devices import use_cpu_cores, whole_loops
 
     use_cpu_cores()
+    whole_loops()
     import jax
 
     from mtjax.engine.stream import stream_grid

@@ -24,6 +24,10 @@ from pathlib import Path
 import mtjax
 from mtjax.analysis import figures, tables
 
+# Before the first JAX computation: XLA compiles the step loop as one function (faster on CPU,
+# same results; see mtjax.engine.devices).
+mtjax.whole_loops()
+
 SEEDS = int(os.environ.get("MTJAX_NOTEBOOK_SEEDS", "10"))
 EPISODES = int(os.environ.get("MTJAX_NOTEBOOK_EPISODES", "300"))
 TEACHER_EPISODES = int(os.environ.get("MTJAX_NOTEBOOK_TEACHER_EPISODES", "1000"))

@@ -39,6 +39,7 @@ from mtjax.core.teachers import (
     drift_specialists,
     teacher_profiles,
 )
+from mtjax.engine.devices import whole_loops
 from mtjax.engine.grid import AXES, product, run_key
 from mtjax.engine.presets import bias_run, drift_run, run_params
 from mtjax.engine.results import GridResult
@@ -100,4 +101,5 @@ __all__ = [
     "stream_grid",
     "teacher_profiles",
     "train_teachers",
+    "whole_loops",
 ]

@@ -34,9 +34,11 @@ import jax  # noqa: E402
 import pytest  # noqa: E402
 
 import mtjax  # noqa: E402
+from mtjax.engine.devices import whole_loops  # noqa: E402
 from mtjax.engine.execute import experiment_keys  # noqa: E402
 from mtjax.engine.training import train_shared  # noqa: E402
 
+whole_loops()  # before the first compile: the engine's CPU path (test_sharding runs the other)
 jax.config.update("jax_debug_key_reuse", True)
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 

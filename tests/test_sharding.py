@@ -1,4 +1,5 @@
-"""The same grid on 1 and on 2 CPU devices gives bit-identical results."""
+"""The same grid on 1 and on 2 CPU devices, with the step loop compiled whole or not, gives
+bit-identical results."""
 
 from __future__ import annotations
 
@@ -21,8 +22,12 @@ SCRIPT = textwrap.dedent(
     jax.config.update("jax_num_cpu_devices", int(sys.argv[1]))
     import numpy as np
     import mtjax
+    from mtjax.core.rows import whole_loops_active
 
-    assert len(jax.devices()) == int(sys.argv[1])
+    whole = sys.argv[3] == "whole"
+    if whole:
+        mtjax.whole_loops()
+    assert len(jax.devices()) == int(sys.argv[1]) and whole_loops_active() == whole
     out = {}
     for name, base, profiles in [
         ("drift", mtjax.drift_run(n_episodes=12), mtjax.drift_specialists()),
@@ -36,10 +41,10 @@ SCRIPT = textwrap.dedent(
 )
 
 
-def _run(devices: int, path) -> dict[str, np.ndarray]:
+def _run(devices: int, path, loops: str) -> dict[str, np.ndarray]:
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES")}
     done = subprocess.run(
-        [sys.executable, "-c", SCRIPT, str(devices), str(path)],
+        [sys.executable, "-c", SCRIPT, str(devices), str(path), loops],
         capture_output=True,
         text=True,
         env=env,
@@ -51,8 +56,10 @@ def _run(devices: int, path) -> dict[str, np.ndarray]:
 
 
 def test_one_and_two_devices_give_identical_results(tmp_path):
-    # 9 runs per grid: 2 devices need the run axis padded to 10, so padding is exercised too
-    one, two = _run(1, tmp_path / "one.npz"), _run(2, tmp_path / "two.npz")
+    # 9 runs per grid: 2 devices need the run axis padded to 10, so padding is exercised too.
+    # One device writes its rows with scatters, two with lane loops (mtjax.core.rows).
+    one = _run(1, tmp_path / "one.npz", "general")
+    two = _run(2, tmp_path / "two.npz", "whole")
     assert one.keys() == two.keys() and len(one) == 2 * len(METRICS)
     for key in one:
         np.testing.assert_array_equal(one[key], two[key], err_msg=key)

@@ -37,7 +37,7 @@ from mtjax.cli.pipeline import Study, objective, run_study
 from mtjax.core.errors import DirectoryInUse, StorageError
 from mtjax.engine import interrupt
 from mtjax.engine.compile_cache import use_compile_cache
-from mtjax.engine.devices import use_cpu_cores
+from mtjax.engine.devices import use_cpu_cores, whole_loops
 from mtjax.engine.lock import DirectoryLock
 from mtjax.engine.validate import ConfigError, NumericalError
 
@@ -147,6 +147,7 @@ def main(cfg: DictConfig) -> float | None:
       ``report.objective`` of the study (None for one shard of a grid), for optimiser sweeps.
     """
     use_cpu_cores()
+    whole_loops()
     use_compile_cache(cfg.runs.compile_cache)
     hc = HydraConfig.get()
     outdir = hc.runtime.output_dir

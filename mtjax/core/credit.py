@@ -3,7 +3,7 @@
 A credit rule is a :class:`Credit`: a pure function of one step's :class:`CreditInputs` that
 says how much the selected teacher is credited and whether the step is booked at all. The
 scores live in a *ledger*, one row per teacher of ``(C_i, n_i, Σ r², advised)``, so that booking
-a step is one scatter of one row (:func:`book`); :func:`credit` is the same booking seen as
+a step is one write of one row (:func:`book`); :func:`credit` is the same booking seen as
 :class:`Scores`. The advised counts run over the whole run: their sum is the advice budget
 spent.
 """
@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from mtjax.core.rows import add_row
 from mtjax.core.types import Array, mechanism_repr
 
 LEDGER_WORDS = 4  # C_i, n_i, Σ r², advised steps
@@ -95,9 +96,9 @@ def book(
     was advised, then any further counts the ledger keeps (the engine keeps its per-episode
     counters there, so counting a step costs no more than booking it).
 
-    One scatter of one row at the teacher's index rather than a select over all teachers: the
-    amount is then computed once, not once per teacher (XLA on CPU recomputes a fused chain per
-    element of each consumer).
+    One write of one row at the teacher's index (:func:`mtjax.core.rows.add_row`) rather than a
+    select over all teachers: the amount is then computed once, not once per teacher (XLA on CPU
+    recomputes a fused chain per element of each consumer).
     """
     touched = booked
     for flag in tallies:
@@ -106,7 +107,7 @@ def book(
     zero = jnp.float32(0.0)
     credited = [jnp.where(booked, x, zero) for x in (amount, jnp.float32(1.0), amount * amount)]
     row = jnp.stack([*credited, *(flag.astype(jnp.float32) for flag in tallies)])
-    return ledger.at[index].add(row, mode="drop")
+    return add_row(ledger, (index,), row)
 
 
 def credit(

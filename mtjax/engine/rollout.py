@@ -24,6 +24,7 @@ from mtjax.core import env as gw
 from mtjax.core.advice import Advice, AdviceInputs, AdviceParams, perceived_goal
 from mtjax.core.credit import CreditInputs, Scores, book, init_scores, ledger_of, scores_of, spent
 from mtjax.core.qlearning import AgentParams, epsilon, epsilon_greedy, pick, q_update_value
+from mtjax.core.rows import put_row
 from mtjax.core.selection import SelectionParams, select
 from mtjax.core.teachers import Teachers
 from mtjax.core.types import Array, PRNGKey, pytree_dataclass, replace, static_field
@@ -398,7 +399,7 @@ def advance(
     row = c.q[pos]
     boot = c.q[e.pos] if agent.bootstrap_timeout else row
     value = q_update_value(d.action, d.q_s, e.reward, boot, no_bootstrap, agent, active)
-    q = c.q.at[c.pos, d.action].set(value)
+    q = put_row(c.q, (c.pos, d.action), value)
     stay = pos == c.pos
     row = jnp.where(stay & (jnp.arange(row.shape[0]) == d.action), value, row)
     ledger = c.ledger
@@ -413,8 +414,8 @@ def advance(
     ret = c.ret + e.reward
     success = e.pos == c.now[GOAL_CELL].astype(jnp.int32)
     slot = jnp.where(active & ended, c.ep, n)  # out of range: dropped
-    out = c.out.at[slot].set(_episode_record(ret, success, e.t), mode="drop")
-    books = c.books.at[slot].set(ledger, mode="drop") if teachers is not None else c.books
+    out = put_row(c.out, (slot,), _episode_record(ret, success, e.t))
+    books = put_row(c.books, (slot,), ledger) if teachers is not None else c.books
     keep = lambda new, old: jnp.where(active, new, old)  # noqa: E731
     zero = lambda x: jnp.where(restart, jnp.zeros_like(x), x)  # noqa: E731
     now, t = jnp.where(restart, following, c.now), zero(keep(e.t, c.t))

@@ -1,0 +1,118 @@
+"""Writing one row of an array at a traced index: what a step does to its Q-table and ledger.
+
+``put_row(x, index, value)`` is ``x.at[index].set(value, mode="drop")`` and ``add_row`` is the same
+with ``.add``: ``index`` is a tuple of () int indices into the leading axes of ``x``, ``value`` has
+the shape of the rest, and an index out of range (after the usual wrap of negative ones) writes
+nothing. One run writes with ``dynamic_update_slice``. Under ``vmap`` (the engine's lanes) the
+write is batched one of two ways, with the same results:
+
+- a loop over the lanes, each writing its own row with ``dynamic_update_slice``, when XLA on CPU
+  compiles a step loop free of scatters as one function (:func:`whole_loops_active`). A scatter
+  keeps the loop in XLA's thunk executor, whose per-kernel dispatch was a third of a step;
+- otherwise the one scatter ``vmap`` makes of ``.at[...]`` (a GPU, or a process whose XLA flags
+  lack the setting of :func:`mtjax.engine.devices.whole_loops`): there, the lane loop would be
+  dispatched kernel by kernel and cost far more than the scatter.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+from jax.custom_batching import custom_vmap
+
+from mtjax.core.types import Array
+
+SMALL_CALL = "xla_cpu_small_call"  # XLA's mark on a loop compiled as one function
+
+
+def _scatter(x: Array, index: tuple[Array, ...], value: Array, add: bool) -> Array:
+    at = x.at[index]
+    return at.add(value, mode="drop") if add else at.set(value, mode="drop")
+
+
+def _dynamic(x: Array, lead: tuple[Array, ...], index: tuple[Array, ...], value, add: bool):
+    """Writes ``value`` at ``lead + index`` of ``x`` with one dynamic slice update."""
+    start, inside = list(lead), jnp.bool_(True)
+    for axis, i in enumerate(index, start=len(lead)):
+        n = x.shape[axis]
+        i = jnp.where(i < 0, i + n, i).astype(jnp.int32)
+        inside = inside & (i >= 0) & (i < n)
+        start.append(jnp.clip(i, 0, n - 1))
+    rest = x.shape[len(start) :]
+    start += [jnp.int32(0)] * len(rest)
+    sizes = (1,) * (len(lead) + len(index)) + rest
+    old = jax.lax.dynamic_slice(x, start, sizes)
+    new = jnp.reshape(value, sizes).astype(x.dtype)
+    new = old + new if add else new
+    return jax.lax.dynamic_update_slice(x, jnp.where(inside, new, old), start)
+
+
+def lane_loop(x: Array, index: tuple[Array, ...], value: Array, add: bool) -> Array:
+    """The batched write as a loop over the leading (lane) axis of every argument."""
+
+    def lane(k, x):
+        mine = tuple(jax.lax.dynamic_index_in_dim(i, k, keepdims=False) for i in index)
+        v = jax.lax.dynamic_index_in_dim(value, k, keepdims=False)
+        return _dynamic(x, (k,), mine, v, add)
+
+    return jax.lax.fori_loop(0, x.shape[0], lane, x)
+
+
+def lane_scatter(x: Array, index: tuple[Array, ...], value: Array, add: bool) -> Array:
+    """The batched write as the one scatter ``vmap`` makes of ``.at[...]``."""
+    return jax.vmap(functools.partial(_scatter, add=add))(x, index, value)
+
+
+def _writer(add: bool):
+    @custom_vmap
+    def write(x, index, value):
+        return _dynamic(x, (), index, value, add)
+
+    @write.def_vmap
+    def _batched(axis_size, in_batched, x, index, value):
+        def lanes(a, batched):
+            return a if batched else jnp.broadcast_to(a, (axis_size, *a.shape))
+
+        x, value = lanes(x, in_batched[0]), lanes(value, in_batched[2])
+        index = tuple(map(lanes, index, in_batched[1]))
+        batched = lane_loop if whole_loops_active() else lane_scatter
+        return batched(x, index, value, add), True
+
+    return write
+
+
+_put, _add = _writer(False), _writer(True)
+
+
+def put_row(x: Array, index: tuple[Array, ...], value: Array) -> Array:
+    """``x.at[index].set(value, mode="drop")``, batched as the module says."""
+    return _put(x, tuple(jnp.asarray(i) for i in index), value)
+
+
+def add_row(x: Array, index: tuple[Array, ...], value: Array) -> Array:
+    """``x.at[index].add(value, mode="drop")``, batched as the module says."""
+    return _add(x, tuple(jnp.asarray(i) for i in index), value)
+
+
+@functools.cache
+def whole_loops_active() -> bool:
+    """Whether XLA compiles a scatter-free loop of this process's default backend as one function.
+
+    True on CPU when the process started with :func:`mtjax.engine.devices.whole_loops`'s flag.
+    Found by compiling a tiny loop (a few ms, once a process): XLA reads its flags once, so the
+    answer holds for the life of the process.
+    """
+    if jax.default_backend() != "cpu":
+        return False
+
+    def probe(n, x):  # a body past XLA's default size for such loops (1 KB)
+        return jax.lax.fori_loop(0, n, lambda _, y: y * 2.0 + 1.0, x)
+
+    shapes = jax.ShapeDtypeStruct((), jnp.int32), jax.ShapeDtypeStruct((4096,), jnp.float32)
+    try:
+        compiled = jax.jit(probe).lower(*shapes).compile()
+        return SMALL_CALL in compiled.as_text()
+    except Exception:  # noqa: BLE001  an executable without its text: take the general path
+        return False
