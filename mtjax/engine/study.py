@@ -22,7 +22,7 @@ from mtjax.core.errors import ConfigError
 from mtjax.core.teachers import TeacherProfiles, Teachers
 from mtjax.core.types import PRNGKey
 from mtjax.engine import interrupt
-from mtjax.engine.checkpoint import Checkpoint, fingerprint
+from mtjax.engine.checkpoint import Checkpoint, SavesBehind, fingerprint
 from mtjax.engine.execute import (
     Block,
     Progress,
@@ -344,29 +344,36 @@ def execute(
         bar.update(0 if saved is None else -(-saved.next_episode // grid.chunk))
         return saved
 
+    saves = None if store is None else SavesBehind(store)
+
     def tick(p: Progress) -> None:
         bar.update(1)
-        if store is not None:
-            store.save(p)
+        if saves is not None:
+            saves.save(p)
         if on_chunk is not None:
             on_chunk(p)
         interrupt.check()  # a SIGTERM or Ctrl-C while the chunk ran: stop, it is saved
 
-    interrupt.check()
+    def finished(b: Block) -> None:
+        if saves is not None:
+            saves.wait()  # on_block may discard the block's checkpoint files
+        on_block(b)
 
-    run_blocks(
-        grid.keys,
-        grid.params,
-        grid.teachers,
-        block=grid.block,
-        on_block=on_block,
-        per_run_teachers=grid.per_run_teachers,
-        skip=skip,
-        resume=resume,
-        chunk=grid.chunk,
-        mesh=run_mesh(devices),
-        on_chunk=tick,
-    )
+    interrupt.check()
+    with saves or nullcontext():
+        run_blocks(
+            grid.keys,
+            grid.params,
+            grid.teachers,
+            block=grid.block,
+            on_block=finished,
+            per_run_teachers=grid.per_run_teachers,
+            skip=skip,
+            resume=resume,
+            chunk=grid.chunk,
+            mesh=run_mesh(devices),
+            on_chunk=tick,
+        )
     bar.close()
 
 
