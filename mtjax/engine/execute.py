@@ -97,10 +97,12 @@ def play_lanes(state, tables, *, params, teachers, lookup, goal_noise: bool, per
 def play_stretches(state, tables, params, teachers, lookup, *, stretch: int, **kw):
     """:func:`play_lanes` over consecutive stretches of at most ``stretch`` episodes.
 
-    Keeps the tables and metric buffers that a step reads and writes small. Longer stretches
-    leave fewer lanes idle but make every step dearer (50 lanes, 300 episodes: 1.06 lane-steps
-    per real step instead of 1.10, 75 ns per lane-step instead of 70), and past a few hundred KB
-    XLA on CPU splits a step's gathers and scatters across threads (docs/PERFORMANCE.md).
+    Keeps the tables and metric buffers that a step reads and writes small. Through XLA's thunk
+    executor (a step loop with scatters), longer stretches leave fewer lanes idle but make every
+    step dearer (50 lanes, 300 episodes: 1.06 lane-steps per real step instead of 1.10, 75 ns per
+    lane-step instead of 70), and past a few hundred KB XLA on CPU splits a step's gathers and
+    scatters across threads. With the step loop compiled whole, stretches of 20 to 1,000
+    episodes ran within the machine's noise of each other (docs/PERFORMANCE.md).
     """
     n = tables.shape[1]
     size = _stretch_size(n, stretch)
