@@ -19,6 +19,7 @@ import logging
 import platform
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -325,28 +326,32 @@ def write_outputs(
     outdir = Path(outdir)
     started = time.perf_counter() if started is None else started
     start = time.perf_counter()
-    runs = run_table(episodes)
-    summary = summary_table(runs)
-    stats = study_statistics(specs, runs)
-    files = [
-        write_episodes(outdir / "episodes.parquet", episodes),
-        io.write_csv(outdir / "runs.csv", runs),
-        io.write_csv(outdir / "summary.csv", summary),
-        io.write_json(outdir / "stats.json", stats),
-        io.write_text(outdir / "config.yaml", config_yaml),
-    ]
-    pictures = report.draw_figures(outdir, specs, episodes, runs, summary) if figures else []
-    section, drawn = advising_outputs(outdir, specs, episodes, runs) if advising else ("", [])
-    pictures += drawn
-    meta = _meta(name, experiments, **(extra_meta or {}))
-    meta["wall_s"]["analysis"] = time.perf_counter() - start
-    text = report.build_report(
-        report.ReportInputs(name, outdir, specs, runs, summary, stats, meta, tuple(pictures)),
-        audit=audit,
-    )
-    text = f"{text}\n{section}\n" if section else text
-    files += [*pictures, io.write_text(outdir / "report.md", text)]
-    meta["wall_s"]["analysis"] = time.perf_counter() - start
+    # The episodes file is written in a thread while the tables, statistics, figures and report
+    # are made: pyarrow encodes and writes it without holding the GIL, and nothing here changes
+    # ``episodes``. A failed write raises at ``result()``; leaving the block waits for it.
+    with ThreadPoolExecutor(1, thread_name_prefix="mtjax-parquet") as writer:
+        parquet = writer.submit(write_episodes, outdir / "episodes.parquet", episodes)
+        runs = run_table(episodes)
+        summary = summary_table(runs)
+        stats = study_statistics(specs, runs)
+        files = [
+            io.write_csv(outdir / "runs.csv", runs),
+            io.write_csv(outdir / "summary.csv", summary),
+            io.write_json(outdir / "stats.json", stats),
+            io.write_text(outdir / "config.yaml", config_yaml),
+        ]
+        pictures = report.draw_figures(outdir, specs, episodes, runs, summary) if figures else []
+        section, drawn = advising_outputs(outdir, specs, episodes, runs) if advising else ("", [])
+        pictures += drawn
+        meta = _meta(name, experiments, **(extra_meta or {}))
+        meta["wall_s"]["analysis"] = time.perf_counter() - start
+        text = report.build_report(
+            report.ReportInputs(name, outdir, specs, runs, summary, stats, meta, tuple(pictures)),
+            audit=audit,
+        )
+        text = f"{text}\n{section}\n" if section else text
+        files = [parquet.result(), *files, *pictures, io.write_text(outdir / "report.md", text)]
+        meta["wall_s"]["analysis"] = time.perf_counter() - start
     meta["wall_s"]["total"] = time.perf_counter() - started
     files.append(io.write_json(outdir / "meta.json", meta))
     return Study(name, outdir, specs, runs, summary, stats, meta, tuple(files))
