@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import errno
 import math
+import os
+import pickle
+import signal
 
 import numpy as np
 import pytest
 
 import mtjax
-from mtjax.core.errors import ConfigError, NumericalError
+from mtjax.core.errors import ConfigError, Interrupted, NumericalError, ResourceError, StorageError
 from mtjax.engine.validate import check_finite
 
 BASE = dict(seeds=1, teacher_episodes=1)
@@ -141,3 +145,21 @@ def test_finite_runs_pass_the_check():
     assert result.finite.all()
     check_finite(result.finite, result.configs)
     assert np.isfinite(result.metrics["return"]).all()
+
+
+@pytest.mark.parametrize(
+    "err",
+    [
+        ConfigError("advice.rho", 1.5, "a number in [0, 1]"),
+        ResourceError("runs.seeds", 10**10, "needs 9 TB of memory; this machine has 24 GB"),
+        StorageError("/out/runs.csv", OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))),
+        Interrupted(signal.SIGTERM),
+    ],
+    ids=lambda e: type(e).__name__,
+)
+def test_errors_survive_pickling(err):
+    """A launcher that runs a job in another process (joblib, submitit) pickles its error."""
+    back = pickle.loads(pickle.dumps(err))
+    assert type(back) is type(err)
+    assert str(back) == str(err)
+    assert back.args == err.args

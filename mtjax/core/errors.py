@@ -1,4 +1,8 @@
-"""The errors mtjax raises for user input."""
+"""The errors mtjax raises for user input.
+
+Each survives pickling (``__reduce__``), as a launcher that runs a job in another process
+(joblib, submitit) sends the job's error back that way.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +16,9 @@ class ConfigError(ValueError):
     def __init__(self, key: str, value, allowed: str):
         self.key, self.value, self.allowed = key, value, allowed
         super().__init__(f"{key} = {value!r} is not allowed: {allowed}")
+
+    def __reduce__(self):
+        return type(self), (self.key, self.value, self.allowed)
 
 
 class NumericalError(RuntimeError):
@@ -35,6 +42,9 @@ class StorageError(OSError):
     def __init__(self, path, cause: OSError):
         super().__init__(cause.errno, cause.strerror or str(cause), str(path))
 
+    def __reduce__(self):
+        return type(self), (self.filename, OSError(self.errno, self.strerror))
+
     def __str__(self) -> str:
         full = self.errno in (errno.ENOSPC, errno.EDQUOT)
         hint = " (free some space, then rerun the same command: it resumes)" if full else ""
@@ -54,6 +64,9 @@ class Interrupted(KeyboardInterrupt):
     def __init__(self, signum: int):
         self.signum = signum
         super().__init__(f"interrupted by {signal.Signals(signum).name}")
+
+    def __reduce__(self):
+        return type(self), (self.signum,)
 
     @property
     def exit_code(self) -> int:
