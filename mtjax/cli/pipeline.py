@@ -19,7 +19,7 @@ import logging
 import platform
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Executor, ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -32,6 +32,7 @@ from mtjax.analysis.tables import ADVISED_PREFIX, run_table, summary_table, teac
 from mtjax.cli import report
 from mtjax.cli.advising import advising_outputs
 from mtjax.cli.config import ExperimentSpec
+from mtjax.cli.drawing import Drawing
 from mtjax.engine import io
 from mtjax.engine.execute import experiment_keys
 from mtjax.engine.study import Shard, run_grid, run_shard
@@ -192,6 +193,7 @@ def run_study(
     figures: bool = True,
     audit: bool = False,
     advising: bool = False,
+    workers: Executor | None = None,
 ) -> Study:
     """Runs every experiment, then writes the study's outputs into ``outdir``.
 
@@ -208,6 +210,7 @@ def run_study(
       figures: draw the figures whose data exists.
       audit: append ``mtjax.audit.report.audit_markdown`` to the report.
       advising: draw the advising study's figures and add its section to the report.
+      workers: processes that draw the figures (:func:`write_outputs`).
 
     Returns:
       The :class:`Study` (with an empty ``summary`` and ``stats`` for a share).
@@ -241,6 +244,7 @@ def run_study(
         audit=audit,
         advising=advising,
         started=started,
+        workers=workers,
     )
 
 
@@ -303,6 +307,7 @@ def write_outputs(
     started: float | None = None,
     write_episodes: Callable[[Path, pd.DataFrame], Path] = io.write_parquet,
     extra_meta: dict | None = None,
+    workers: Executor | None = None,
 ) -> Study:
     """Writes a study's outputs from its episodes: tables, statistics, figures, report, meta.
 
@@ -319,6 +324,8 @@ def write_outputs(
       started: ``time.perf_counter()`` when the study started (the total wall time).
       write_episodes: writes ``episodes.parquet`` (a file here; a dataset for merged shares).
       extra_meta: more entries of ``meta.json``.
+      workers: processes that draw the figures while the report is written
+        (:func:`mtjax.cli.drawing.figure_workers`); None draws them here.
 
     Returns:
       The :class:`Study`.
@@ -340,9 +347,13 @@ def write_outputs(
             io.write_json(outdir / "stats.json", stats),
             io.write_text(outdir / "config.yaml", config_yaml),
         ]
-        pictures = report.draw_figures(outdir, specs, episodes, runs, summary) if figures else []
+        drawing = (
+            report.start_figures(outdir, specs, episodes, runs, summary, workers)
+            if figures
+            else Drawing([])
+        )
         section, drawn = advising_outputs(outdir, specs, episodes, runs) if advising else ("", [])
-        pictures += drawn
+        pictures = [*drawing.paths, *drawn]
         meta = _meta(name, experiments, **(extra_meta or {}))
         meta["wall_s"]["analysis"] = time.perf_counter() - start
         text = report.build_report(
@@ -350,6 +361,7 @@ def write_outputs(
             audit=audit,
         )
         text = f"{text}\n{section}\n" if section else text
+        drawing.wait()
         files = [parquet.result(), *files, *pictures, io.write_text(outdir / "report.md", text)]
         meta["wall_s"]["analysis"] = time.perf_counter() - start
     meta["wall_s"]["total"] = time.perf_counter() - started

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from concurrent.futures import Executor
+from functools import partial
 from pathlib import Path
 from typing import NamedTuple
 
@@ -27,7 +29,7 @@ from mtjax.analysis.tables import (
 )
 from mtjax.audit.report import audit_markdown
 from mtjax.cli.config import ExperimentSpec
-from mtjax.engine.io import write_with
+from mtjax.cli.drawing import Drawing
 
 LEGEND_PARAMETERS = ("r_goal", "r_step")  # teacher rewards named in the selection figure
 
@@ -47,35 +49,52 @@ def _grid(spec: ExperimentSpec, axis: str) -> int:
     return len(spec.axes.get(axis, ()))
 
 
+def _selection(p, c, s, r, *, name, profiles, teachers):
+    return fig.selection_distribution(r, p, name, profiles, teachers)
+
+
+def _heatmap(p, c, s, r, *, name):
+    return fig.heatmap(s, p, name)
+
+
+def _trajectories(p, c, s, r, *, name, tau, baseline):
+    best = fig.pick_best_medium_worst(s, name)
+    return fig.trajectories(c, p, best, tau, experiment=name, baseline=baseline or "")
+
+
+def _baseline_curve(p, c, s, r, *, name, tau):
+    return fig.baseline_curve(c, p, tau, 20, name)
+
+
+def _sigma(p, c, s, r, *, name):
+    return fig.sigma_sweep(s, p, name)
+
+
 def _figure_plan(spec: ExperimentSpec, baseline: str | None) -> list[tuple[str, Callable]]:
     """``(file stem, draw(path, curves, summary, runs))`` of each figure the experiment has data
-    for; ``curves`` is its learning curve (with its baseline's) or None where none is needed."""
+    for; ``curves`` is its learning curve (with its baseline's) or None where none is needed.
+    Each ``draw`` is a module-level function with its keywords bound, so it pickles (a worker
+    process may draw it, :mod:`mtjax.cli.drawing`)."""
     info, plan = spec.info, []
     name, tau = info.name, info.drift_interval
     rewards = info.selection_rewards
     profiles = {k: rewards[k] for k in LEGEND_PARAMETERS} if rewards else None
     if len(info.teachers) >= 2:
         plan.append(
-            (
-                "selection",
-                lambda p, c, s, r: fig.selection_distribution(r, p, name, profiles, info.teachers),
-            )
+            ("selection", partial(_selection, name=name, profiles=profiles, teachers=info.teachers))
         )
     if _grid(spec, "rho") >= 2 and _grid(spec, "omega") >= 2:
-        plan.append(("heatmap", lambda p, c, s, r: fig.heatmap(s, p, name)))
+        plan.append(("heatmap", partial(_heatmap, name=name)))
         if info.drifts:
-
-            def draw(p, c, s, r):
-                best = fig.pick_best_medium_worst(s, name)
-                return fig.trajectories(c, p, best, tau, experiment=name, baseline=baseline or "")
-
-            plan.append(("trajectories", draw))
+            plan.append(
+                ("trajectories", partial(_trajectories, name=name, tau=tau, baseline=baseline))
+            )
     if info.is_baseline and info.drifts:
-        plan.append(("baseline_curve", lambda p, c, s, r: fig.baseline_curve(c, p, tau, 20, name)))
+        plan.append(("baseline_curve", partial(_baseline_curve, name=name, tau=tau)))
     if (
         _grid(spec, "sigma") >= 2 and spec.base.selection.rule.name == "goal"
     ):  # σ blurs goal rule only
-        plan.append(("sigma", lambda p, c, s, r: fig.sigma_sweep(s, p, name)))
+        plan.append(("sigma", partial(_sigma, name=name)))
     return plan
 
 
@@ -83,31 +102,43 @@ def _needs_curves(stem: str) -> bool:
     return stem in ("trajectories", "baseline_curve")
 
 
-def draw_figures(
+def start_figures(
     outdir: Path,
     specs: tuple[ExperimentSpec, ...],
     episodes: pd.DataFrame,
     runs: pd.DataFrame,
     summary: pd.DataFrame,
-) -> list[Path]:
-    """Writes ``outdir/figures/<figure>_<experiment>.png`` for every figure whose data exists.
+    workers: Executor | None = None,
+) -> Drawing:
+    """Starts drawing ``outdir/figures/<figure>_<experiment>.png`` for every figure whose data
+    exists: in ``workers`` (:func:`mtjax.cli.drawing.figure_workers`) while the caller goes
+    on, or in this process when the caller waits (``workers=None``). The figures that need no
+    learning curve go first, so the workers draw them while the curve is computed here.
 
     Returns:
-      The paths written, in experiment order.
+      The :class:`~mtjax.cli.drawing.Drawing`: its ``paths`` in experiment order at once, and
+      ``wait()`` for the files.
     """
     infos = [s.info for s in specs]
     baselines = {i.name: getattr(reference(i, infos), "name", None) for i in infos}
     plans = {s.name: _figure_plan(s, baselines[s.name]) for s in specs}
+    jobs = [
+        (outdir / "figures" / f"{stem}_{name}.png", stem, draw)
+        for name, plan in plans.items()
+        for stem, draw in plan
+    ]
+    drawing = Drawing([path for path, _, _ in jobs], workers)
+    for path, stem, draw in jobs:
+        if not _needs_curves(stem):
+            drawing.draw(path, draw, (None, summary, runs))
     wanted = {n for n, plan in plans.items() if any(_needs_curves(stem) for stem, _ in plan)}
     wanted |= {baselines[n] for n in wanted if baselines[n] is not None}
     rows = episodes.loc[episodes["experiment"].isin(wanted), curve_columns(episodes)]
     curves = learning_curve(rows) if len(rows) else None
-    paths = []
-    for name, plan in plans.items():
-        for stem, draw in plan:
-            path = outdir / "figures" / f"{stem}_{name}.png"
-            paths.append(write_with(path, lambda p, d=draw: d(p, curves, summary, runs)))
-    return paths
+    for path, stem, draw in jobs:
+        if _needs_curves(stem):
+            drawing.draw(path, draw, (curves, summary, runs))
+    return drawing
 
 
 def _cell(value: object) -> str:

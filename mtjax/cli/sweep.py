@@ -23,6 +23,7 @@ import shlex
 import signal
 import sys
 from collections.abc import Sequence
+from concurrent.futures import Executor
 from pathlib import Path
 
 import hydra
@@ -33,6 +34,7 @@ from omegaconf import DictConfig, OmegaConf
 from mtjax.analysis.tables import config_labels
 from mtjax.cli import rundir
 from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
+from mtjax.cli.drawing import figure_workers
 from mtjax.cli.pipeline import Study, objective, run_study
 from mtjax.core.errors import DirectoryInUse, StorageError
 from mtjax.engine import interrupt
@@ -42,7 +44,12 @@ from mtjax.engine.lock import DirectoryLock
 from mtjax.engine.validate import ConfigError, NumericalError
 
 
-def run(cfg: DictConfig, outdir: str | Path, overrides: Sequence[str] = ()) -> Study:
+def run(
+    cfg: DictConfig,
+    outdir: str | Path,
+    overrides: Sequence[str] = (),
+    workers: Executor | None = None,
+) -> Study:
     """Runs the study a composed config describes and writes its outputs into ``outdir``.
 
     Args:
@@ -50,6 +57,7 @@ def run(cfg: DictConfig, outdir: str | Path, overrides: Sequence[str] = ()) -> S
       outdir: where the outputs go.
       overrides: the overrides ``cfg`` was composed with; a composite experiment composes each
         part with them.
+      workers: processes that draw the figures (:func:`mtjax.cli.drawing.figure_workers`).
 
     Returns:
       The :class:`mtjax.cli.pipeline.Study`.
@@ -67,6 +75,7 @@ def run(cfg: DictConfig, outdir: str | Path, overrides: Sequence[str] = ()) -> S
             figures=cfg.report.figures,
             audit=cfg.report.audit,
             advising=cfg.report.advising,
+            workers=workers,
         )
         rundir.release(outdir)
     return study
@@ -146,6 +155,7 @@ def main(cfg: DictConfig) -> float | None:
     Returns:
       ``report.objective`` of the study (None for one shard of a grid), for optimiser sweeps.
     """
+    workers = figure_workers() if cfg.report.figures else None  # before JAX starts its threads
     use_cpu_cores()
     whole_loops()
     use_compile_cache(cfg.runs.compile_cache)
@@ -153,7 +163,7 @@ def main(cfg: DictConfig) -> float | None:
     outdir = hc.runtime.output_dir
     try:
         with interrupt.stop_between_chunks():
-            study = run(cfg, outdir, list(hc.overrides.task))
+            study = run(cfg, outdir, list(hc.overrides.task), workers)
     except KeyboardInterrupt as err:  # mtjax.core.errors.Interrupted, or a Ctrl-C outside a grid
         signum = getattr(err, "signum", signal.SIGINT)
         print(interrupted_text(signum, outdir, cfg.runs.checkpoint), file=sys.stderr)
