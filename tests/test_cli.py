@@ -349,6 +349,70 @@ def test_concat_episodes_gives_absent_teachers_zero_int_counts():
     assert (both.dtypes[["advised_T0", "advised_T1"]] == "int32").all()
 
 
+def _episodes(experiment: str, n_teachers: int, seeds: int = 3, n: int = 12) -> pd.DataFrame:
+    """An engine-like frame: runs one after another, each in episode order."""
+    rng = np.random.default_rng(len(experiment))
+    rows = seeds * 2 * n
+    frame = pd.DataFrame(
+        {
+            "experiment": experiment,
+            "drift_interval": 4,
+            "rho": np.repeat([0.5, 1.0], seeds * n),
+            "omega": np.nan if n_teachers == 0 else 1.0,
+            "sigma": np.nan if n_teachers == 0 else 0.0,
+            "seed": np.tile(np.repeat(np.arange(seeds), n), 2),
+            "episode": np.tile(np.arange(n), 2 * seeds),
+            "return": rng.normal(size=rows).astype(np.float32),
+            "success": rng.random(rows) < 0.5,
+            "length": rng.integers(1, 100, rows).astype(np.int32),
+        }
+    )
+    advised = rng.integers(0, 5, (rows, n_teachers)).astype(np.int32)
+    for i in range(n_teachers):
+        frame[f"advised_T{i}"] = advised[:, i]
+    frame.insert(10, "advised", advised.sum(axis=1).astype(np.int32))
+    return frame
+
+
+STUDY_FRAMES = [("drift", 3), ("bias", 5), ("baseline", 0)]  # run order, not name order
+
+
+def no_concatenation(*args, **kwargs):
+    raise AssertionError("the frames were copied into one")
+
+
+def test_run_tables_of_experiment_frames_equal_the_run_table_of_them_all(monkeypatch):
+    frames = [_episodes(name, n) for name, n in STUDY_FRAMES]
+    whole = pipeline.run_table(pipeline.concat_episodes(frames))
+    assert list(whole["experiment"].unique()) == ["baseline", "bias", "drift"]
+    aligned = pipeline.align_episodes(frames)
+    assert all(list(f.columns) == list(aligned[0].columns) for f in aligned)
+    with monkeypatch.context() as m:
+        m.setattr(pipeline, "concat_episodes", no_concatenation)
+        per_frame = pipeline.study_runs(aligned)
+    pd.testing.assert_frame_equal(per_frame, whole, check_exact=True)
+    drift = aligned[0]
+    split = [drift.iloc[:36], *aligned[1:], drift.iloc[36:]]  # drift in two frames
+    pd.testing.assert_frame_equal(pipeline.study_runs(split), whole, check_exact=True)
+    unlike = [aligned[0].astype({"length": "int64"}), *aligned[1:]]
+    pd.testing.assert_frame_equal(
+        pipeline.study_runs(unlike), pipeline.run_table(pipeline.concat_episodes(unlike))
+    )
+
+
+def test_frames_written_to_parquet_read_back_as_their_concatenation(tmp_path, monkeypatch):
+    aligned = pipeline.align_episodes([_episodes(name, n) for name, n in STUDY_FRAMES])
+    with monkeypatch.context() as m:
+        m.setattr(pd, "concat", no_concatenation)
+        path = io.write_parquet(tmp_path / "episodes.parquet", aligned)
+    back = pd.read_parquet(path)
+    pd.testing.assert_frame_equal(back, pipeline.concat_episodes(aligned), check_exact=True)
+    assert back.dtypes.equals(aligned[0].dtypes)
+    unlike = [aligned[0].astype({"length": "float64"}), *aligned[1:]]  # concatenated first
+    back = pd.read_parquet(io.write_parquet(tmp_path / "unlike.parquet", unlike))
+    pd.testing.assert_frame_equal(back, pd.concat(unlike, ignore_index=True), check_exact=True)
+
+
 def test_the_figure_plan_follows_the_experiments_facts():
     got = {s.name: s for s in specs("+exp=paper")}
     stems = {name: [stem for stem, _ in report._figure_plan(s, None)] for name, s in got.items()}

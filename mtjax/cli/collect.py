@@ -245,7 +245,7 @@ def merge_shards(jobs: Sequence[Job], outdir: str | Path) -> pipeline.Study:
         outdir,
         metas[0]["study"],
         specs,
-        pd.concat(pieces, ignore_index=True),
+        [pd.concat(pieces, ignore_index=True)],
         experiments,
         config_yaml=(first.path / "config.yaml").read_text(),
         figures=bool(first.config.report.figures),

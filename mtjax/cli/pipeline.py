@@ -18,7 +18,7 @@ import dataclasses
 import logging
 import platform
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
@@ -153,15 +153,37 @@ def shard_record(spec: ExperimentSpec, result) -> dict:
     }
 
 
-def concat_episodes(frames: list[pd.DataFrame]) -> pd.DataFrame:
-    """One episodes frame; a teacher an experiment does not have advised 0 steps in it.
-
-    The missing columns are added as int32 zeros before concatenating, so pandas never fills
-    millions of rows with NaN (float) to convert them back.
-    """
+def align_episodes(frames: Sequence[pd.DataFrame]) -> list[pd.DataFrame]:
+    """The frames with the same teacher columns, in the same order: a teacher an experiment
+    does not have advised 0 steps in it, as int32 zeros (so pandas never fills millions of rows
+    with NaN, as float, to convert them back). No column is copied."""
     cols = dict.fromkeys(c for f in frames for c in teacher_columns(f, ADVISED_PREFIX))
     zeros = lambda f: {c: np.zeros(len(f), np.int32) for c in cols if c not in f}  # noqa: E731
-    return pd.concat([f.assign(**zeros(f)) for f in frames], ignore_index=True)
+    aligned = [f.assign(**zeros(f)) for f in frames]
+    order = list(dict.fromkeys(c for f in aligned for c in f.columns))  # as pd.concat has it
+    return [f[order] for f in aligned]
+
+
+def concat_episodes(frames: Sequence[pd.DataFrame]) -> pd.DataFrame:
+    """One episodes frame of every frame's rows, in order (:func:`align_episodes` first)."""
+    return pd.concat(align_episodes(frames), ignore_index=True)
+
+
+def study_runs(frames: Sequence[pd.DataFrame]) -> pd.DataFrame:
+    """:func:`mtjax.analysis.tables.run_table` of the frames' rows taken together.
+
+    Where the frames are alike and no experiment spans two of them (one frame per experiment,
+    as a study runs them), each frame's table is made on its own and the tables are put in
+    experiment order: the same table, without first copying every episode into one frame.
+    """
+    if len(frames) == 1:
+        return run_table(frames[0])
+    names = [set(f["experiment"].unique()) for f in frames]
+    if not io.alike(frames) or len(set().union(*names)) < sum(map(len, names)):
+        return run_table(concat_episodes(frames))
+    runs = pd.concat([run_table(f) for f in frames], ignore_index=True)
+    order = np.argsort(runs["experiment"].to_numpy(str), kind="stable")
+    return runs.take(order).reset_index(drop=True)
 
 
 def study_statistics(specs: tuple[ExperimentSpec, ...], runs: pd.DataFrame) -> dict:
@@ -230,7 +252,7 @@ def run_study(
             "config": spec.config,
             "info": spec.info.to_dict(),
         }
-    episodes = concat_episodes(frames)
+    episodes = align_episodes(frames)  # one frame per experiment: never copied into one
     if any(s.sharded for s in specs):
         return write_shard(outdir, name, specs, episodes, experiments, config_yaml, started)
     return write_outputs(
@@ -265,7 +287,7 @@ def write_shard(
     outdir: Path,
     name: str,
     specs: tuple[ExperimentSpec, ...],
-    episodes: pd.DataFrame,
+    episodes: Sequence[pd.DataFrame],
     experiments: dict,
     config_yaml: str,
     started: float,
@@ -275,7 +297,7 @@ def write_shard(
     ``shard.json`` holds ``shard``, ``shards`` and per experiment its :func:`shard_record`;
     ``meta.json``, written last, marks the share finished.
     """
-    runs = run_table(episodes)
+    runs = study_runs(episodes)
     shard = {
         "shard": specs[0].shard,
         "shards": specs[0].shards,
@@ -297,7 +319,7 @@ def write_outputs(
     outdir: str | Path,
     name: str,
     specs: tuple[ExperimentSpec, ...],
-    episodes: pd.DataFrame,
+    episodes: Sequence[pd.DataFrame],
     experiments: dict,
     *,
     config_yaml: str = "",
@@ -305,7 +327,7 @@ def write_outputs(
     audit: bool = False,
     advising: bool = False,
     started: float | None = None,
-    write_episodes: Callable[[Path, pd.DataFrame], Path] = io.write_parquet,
+    write_episodes: Callable[[Path, Sequence[pd.DataFrame]], Path] = io.write_parquet,
     extra_meta: dict | None = None,
     workers: Executor | None = None,
 ) -> Study:
@@ -315,7 +337,9 @@ def write_outputs(
       outdir: where the files go.
       name: the study's name.
       specs: its experiments.
-      episodes: every episode of every experiment, in run order (:func:`concat_episodes`).
+      episodes: every episode of every experiment, in run order: frames of the same columns
+        (:func:`align_episodes`), each holding whole experiments (one frame per experiment, or
+        one of them all).
       experiments: per experiment its wall times, sizes, overrides and config (``meta.json``).
       config_yaml: written as ``config.yaml``.
       figures: draw the figures whose data exists.
@@ -338,7 +362,7 @@ def write_outputs(
     # ``episodes``. A failed write raises at ``result()``; leaving the block waits for it.
     with ThreadPoolExecutor(1, thread_name_prefix="mtjax-parquet") as writer:
         parquet = writer.submit(write_episodes, outdir / "episodes.parquet", episodes)
-        runs = run_table(episodes)
+        runs = study_runs(episodes)
         summary = summary_table(runs)
         stats = study_statistics(specs, runs)
         files = [
@@ -352,7 +376,9 @@ def write_outputs(
             if figures
             else Drawing([])
         )
-        section, drawn = advising_outputs(outdir, specs, episodes, runs) if advising else ("", [])
+        section, drawn = ("", [])
+        if advising:
+            section, drawn = advising_outputs(outdir, specs, concat_episodes(episodes), runs)
         pictures = [*drawing.paths, *drawn]
         meta = _meta(name, experiments, **(extra_meta or {}))
         meta["wall_s"]["analysis"] = time.perf_counter() - start

@@ -9,7 +9,7 @@ stats)`` when that module exists.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from functools import partial
 from pathlib import Path
@@ -102,10 +102,23 @@ def _needs_curves(stem: str) -> bool:
     return stem in ("trajectories", "baseline_curve")
 
 
+def _rows_of(frames: Sequence[pd.DataFrame], experiments: set[str]) -> pd.DataFrame | None:
+    """The :func:`curve_columns` of the experiments' rows, as one frame (None without rows);
+    a frame of wanted experiments only is not filtered (a column selection copies nothing)."""
+    parts = []
+    for frame in frames:
+        mask = frame["experiment"].isin(experiments)
+        if mask.all():
+            parts.append(frame[curve_columns(frame)])
+        elif mask.any():
+            parts.append(frame.loc[mask, curve_columns(frame)])
+    return pd.concat(parts, ignore_index=True) if parts else None
+
+
 def start_figures(
     outdir: Path,
     specs: tuple[ExperimentSpec, ...],
-    episodes: pd.DataFrame,
+    episodes: Sequence[pd.DataFrame],
     runs: pd.DataFrame,
     summary: pd.DataFrame,
     workers: Executor | None = None,
@@ -133,8 +146,8 @@ def start_figures(
             drawing.draw(path, draw, (None, summary, runs))
     wanted = {n for n, plan in plans.items() if any(_needs_curves(stem) for stem, _ in plan)}
     wanted |= {baselines[n] for n in wanted if baselines[n] is not None}
-    rows = episodes.loc[episodes["experiment"].isin(wanted), curve_columns(episodes)]
-    curves = learning_curve(rows) if len(rows) else None
+    rows = _rows_of(episodes, wanted)
+    curves = learning_curve(rows) if rows is not None else None
     for path, stem, draw in jobs:
         if _needs_curves(stem):
             drawing.draw(path, draw, (curves, summary, runs))

@@ -16,11 +16,13 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 from mtjax.core.errors import StorageError
 
@@ -122,6 +124,29 @@ def write_csv(path: str | Path, frame: pd.DataFrame) -> Path:
     return write_with(path, lambda tmp: frame.to_csv(tmp, index=False))
 
 
-def write_parquet(path: str | Path, frame: pd.DataFrame) -> Path:
-    """Writes ``frame`` as Parquet (pyarrow) without its index."""
-    return write_with(path, lambda tmp: frame.to_parquet(tmp, index=False))
+def write_parquet(path: str | Path, frame: pd.DataFrame | Sequence[pd.DataFrame]) -> Path:
+    """Writes ``frame`` as Parquet (pyarrow) without its index.
+
+    Given frames, writes their rows in order as one file, which reads back as their
+    concatenation; frames of the same columns and dtypes are written one after another,
+    without first being copied into one frame.
+    """
+    frames = [frame] if isinstance(frame, pd.DataFrame) else list(frame)
+    return write_with(path, lambda tmp: _write_frames(tmp, frames))
+
+
+def alike(frames: Sequence[pd.DataFrame]) -> bool:
+    """Whether the frames have the same columns, in the same order, with the same dtypes."""
+    return all(f.dtypes.equals(frames[0].dtypes) for f in frames[1:])
+
+
+def _write_frames(path: Path, frames: list[pd.DataFrame]) -> None:
+    if len(frames) == 1 or not alike(frames):
+        whole = frames[0] if len(frames) == 1 else pd.concat(frames, ignore_index=True)
+        whole.to_parquet(path, index=False)
+        return
+    first = pa.Table.from_pandas(frames[0], preserve_index=False)
+    with pq.ParquetWriter(path, first.schema) as writer:
+        writer.write_table(first)
+        for frame in frames[1:]:
+            writer.write_table(pa.Table.from_pandas(frame, first.schema, preserve_index=False))
