@@ -281,8 +281,33 @@ def _host_shard(tree, sharding: NamedSharding):
     return jax.tree.map(_through_keys(lambda a: jax.device_put(np.asarray(a), sharding)), tree)
 
 
-def _concat(parts: list[EpisodeMetrics]) -> EpisodeMetrics:
-    return jax.tree.map(lambda *xs: np.concatenate(xs, axis=1), *parts)
+def _record(out, chunk, positions: np.ndarray, at: int, n_episodes: int) -> EpisodeMetrics:
+    """Writes a chunk's metrics (leading (lanes, chunk) axes, runs where the layout put them)
+    into episodes ``[at, at + chunk)`` of ``out`` (leading (runs, n_episodes) axes, runs in
+    grid order), allocated here if None; returns ``out``.
+
+    One copy per chunk, straight into the block's arrays: taking each chunk's runs back into
+    grid order and concatenating the chunks at the end copied the metrics twice.
+    """
+    if out is None:
+        out = _allocate(chunk, len(positions), n_episodes)
+
+    def put(o, m):
+        m = np.asarray(m)
+        np.take(m, positions, axis=0, out=o[:, at : at + m.shape[1]], mode="clip")
+
+    jax.tree.map(put, out, chunk)
+    return out
+
+
+def _allocate(like: EpisodeMetrics, n_runs: int, n_episodes: int) -> EpisodeMetrics:
+    """Empty host arrays for a block's metrics: leaves of ``like`` with ``(n_runs, n_episodes)``
+    leading axes."""
+    return jax.tree.map(lambda m: np.empty((n_runs, n_episodes, *m.shape[2:]), m.dtype), like)
+
+
+def _episodes(metrics: EpisodeMetrics, start: int, stop: int) -> EpisodeMetrics:
+    return jax.tree.map(lambda m: m[:, start:stop], metrics)
 
 
 def run_block(
@@ -336,10 +361,12 @@ def run_block(
     keys_p, params_p = place(keys), place(params)
     teachers_p = place(teachers) if per_run_teachers else teachers
     if resume is None:
-        state, first, parts = _init(params_p, n_teachers), 0, []
+        state, first, out = _init(params_p, n_teachers), 0, None
     else:
-        state = place(resume.state)
-        first, parts = resume.next_episode, [resume.metrics]
+        state, first = place(resume.state), resume.next_episode
+        out = _allocate(resume.metrics, n_runs, n_episodes)
+        for o, m in zip(jax.tree.leaves(out), jax.tree.leaves(resume.metrics), strict=True):
+            o[:, :first] = m
     if mesh is not None:
         runs = NamedSharding(mesh, PartitionSpec("runs"))
         keys_p, params_p, state = _host_shard((keys_p, params_p, state), runs)
@@ -362,11 +389,12 @@ def run_block(
         )
         if mesh is not None:  # zero-size leaves (no teachers) come back unsharded: recompiles
             state = jax.device_put(state, runs)
-        parts.append(unplace(jax.device_get(metrics)))
+        out = _record(out, jax.device_get(metrics), lay.positions, first, n_episodes)
         first += take
         if on_chunk is not None:
-            on_chunk(Progress(block, first, unplace(jax.device_get(state)), parts[-1]))
-    return unplace(jax.device_get(state)), _concat(parts)
+            chunk_metrics = _episodes(out, first - take, first)
+            on_chunk(Progress(block, first, unplace(jax.device_get(state)), chunk_metrics))
+    return unplace(jax.device_get(state)), out
 
 
 class Block(NamedTuple):
