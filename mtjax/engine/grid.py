@@ -176,5 +176,5 @@ def _host_bits(leaf: np.ndarray, n_runs: int) -> np.ndarray:
 
 
 def _host_fold_in(key: np.ndarray, data: np.ndarray) -> np.ndarray:
-    x0, x1 = prng.threefry2x32(key, np.zeros_like(data), data)
+    x0, x1 = prng.host_threefry2x32(key, np.zeros_like(data), data)
     return np.stack([x0, x1], axis=-1)

@@ -6,11 +6,10 @@ the key and the flat index ``i``: ``threefry2x32(key, (0, i))``, its two words x
 element can be computed alone, and a kernel can draw step ``t``'s numbers when it reaches step
 ``t`` instead of drawing a whole episode's block up front and paying for the steps it never takes.
 
-The hash is written out here, in ``lax`` primitives, because JAX lowers its own ``threefry2x32``
-on CPU as a rolled five-iteration loop; unrolled, XLA fuses it with its consumers into one
-elementwise loop, which made drawing numbers several times cheaper (docs/PERFORMANCE.md). Keys
-are raw ``(2,) uint32`` words (``jax.random.key_data``); the functions here never consume a typed
-key.
+The hash is written out here because JAX lowers its own ``threefry2x32`` on CPU as a rolled
+five-iteration loop; unrolled, XLA fuses it with its consumers into one elementwise loop, which
+made drawing numbers several times cheaper (docs/PERFORMANCE.md). Keys are raw ``(2,) uint32``
+words (``jax.random.key_data``); the functions here never consume a typed key.
 """
 
 from __future__ import annotations
@@ -20,7 +19,6 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax import lax
 
 from mtjax.core.types import Array, PRNGKey
 
@@ -44,30 +42,37 @@ def words(key: PRNGKey) -> Array:
 
 
 def _rotl(x: Array, d: int) -> Array:
-    return lax.bitwise_or(
-        lax.shift_left(x, np.uint32(d)), lax.shift_right_logical(x, np.uint32(32 - d))
-    )
+    return (x << np.uint32(d)) | (x >> np.uint32(32 - d))
+
+
+def _rounds(k0: Array, k1: Array, x0: Array, x1: Array) -> tuple[Array, Array]:
+    """The 20 rounds on key words and counters of one shape: NumPy or JAX arrays alike."""
+    ks = (k0, k1, k0 ^ k1 ^ _PARITY)
+    x0, x1 = x0 + ks[0], x1 + ks[1]
+    for i in range(5):
+        for r in _ROTATIONS[i % 2]:
+            x0 = x0 + x1
+            x1 = _rotl(x1, r) ^ x0
+        x0 = x0 + ks[(i + 1) % 3]
+        x1 = x1 + ks[(i + 2) % 3] + np.uint32(i + 1)
+    return x0, x1
 
 
 @functools.partial(jax.jit, inline=True)
 def threefry2x32(key: Array, x0: Array, x1: Array) -> tuple[Array, Array]:
     """The Threefry-2x32 block (20 rounds) of counter ``(x0, x1)`` under ``key`` (2,) uint32.
 
-    Its ~130 operations are ``lax`` primitives on arrays broadcast once to a common shape, under
-    a ``jax.jit`` that JAX inlines: it is traced (and batched under ``vmap``) once per shape and
-    its program is the caller's. As ``jnp`` operators, each traced and batched on its own at
-    every draw, the hash was about 40% of the time of tracing a step loop.
+    Under a ``jax.jit`` that JAX inlines: the hash's ~130 operations are traced (and batched
+    under ``vmap``) once per shape, and its program is the caller's. Traced operator by operator
+    at every draw, they were about 40% of the time of tracing a step loop.
     """
-    k0, k1, x0, x1 = jnp.broadcast_arrays(key[..., 0], key[..., 1], x0, x1)
-    ks = (k0, k1, lax.bitwise_xor(lax.bitwise_xor(k0, k1), _PARITY))
-    x0, x1 = lax.add(x0, ks[0]), lax.add(x1, ks[1])
-    for i in range(5):
-        for r in _ROTATIONS[i % 2]:
-            x0 = lax.add(x0, x1)
-            x1 = lax.bitwise_xor(_rotl(x1, r), x0)
-        x0 = lax.add(x0, ks[(i + 1) % 3])
-        x1 = lax.add(lax.add(x1, ks[(i + 2) % 3]), np.uint32(i + 1))
-    return x0, x1
+    return _rounds(*jnp.broadcast_arrays(key[..., 0], key[..., 1], x0, x1))
+
+
+def host_threefry2x32(key: np.ndarray, x0: np.ndarray, x1: np.ndarray):
+    """:func:`threefry2x32` in NumPy, on the host: no program to compile."""
+    with np.errstate(over="ignore"):
+        return _rounds(*np.broadcast_arrays(key[..., 0], key[..., 1], x0, x1))
 
 
 def fold_in(key: Array, data: Array) -> Array:
