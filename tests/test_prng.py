@@ -58,3 +58,15 @@ def test_a_key_of_another_implementation_gives_a_deterministic_stream():
     a, b = prng.words(key), prng.words(jax.random.key(3, impl="rbg"))
     np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert a.shape == (2,) and a.dtype == jnp.uint32
+
+
+def test_the_host_hash_is_numpy_and_equals_the_traced_one(key):
+    words = np.asarray(jax.random.key_data(key))
+    keys = np.stack([words, words ^ np.uint32(0x9E3779B9)])  # (2, 2): one key per row
+    x0 = np.arange(2, dtype=np.uint32)[:, None] * np.ones(5, np.uint32)  # (2, 5)
+    x1 = np.arange(10, dtype=np.uint32).reshape(2, 5)
+    host = prng.host_threefry2x32(keys[:, None, :], x0, x1)
+    traced = jax.jit(prng.threefry2x32)(keys[:, None, :], x0, x1)
+    assert all(type(h) is np.ndarray and h.dtype == np.uint32 for h in host)  # no program
+    for h, t in zip(host, traced, strict=True):
+        np.testing.assert_array_equal(h, np.asarray(t))
