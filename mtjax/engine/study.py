@@ -229,7 +229,9 @@ def run_shard(
     )
     skip = lambda b: not shard.owns(b)  # noqa: E731
     blocks = _blocks(grid, checkpoint, fresh, devices=devices, progress=progress, skip=skip)
-    metrics = jax.tree.map(lambda *xs: np.concatenate(xs), *(b.metrics for b in blocks))
+    # One block (the default) is used as it is: concatenating one array would copy it.
+    join = lambda *xs: xs[0] if len(xs) == 1 else np.concatenate(xs)  # noqa: E731
+    metrics = jax.tree.map(join, *(b.metrics for b in blocks))
     runs = np.concatenate([np.arange(b.runs.start, b.runs.stop) for b in blocks])
     budget = np.asarray(grid.params.advice.budget)[runs]
     return ShardResult(
@@ -382,7 +384,9 @@ def _quiet(progress: bool | None) -> bool | None:
 
 
 def _result(configs, seeds, blocks: list[Block], names, budget: np.ndarray) -> GridResult:
-    metrics = jax.tree.map(lambda *xs: np.concatenate(xs), *(b.metrics for b in blocks))
+    # One block (the default) is used as it is: concatenating one array would copy it.
+    join = lambda *xs: xs[0] if len(xs) == 1 else np.concatenate(xs)  # noqa: E731
+    metrics = jax.tree.map(join, *(b.metrics for b in blocks))
     shape = (len(configs), seeds)
     named = named_metrics(metrics, budget)
     arrays = {k: v.reshape(*shape, *v.shape[1:]) for k, v in named.items()}
