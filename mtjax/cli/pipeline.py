@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import platform
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ThreadPoolExecutor
@@ -35,7 +36,7 @@ from mtjax.cli.config import ExperimentSpec
 from mtjax.cli.drawing import Drawing
 from mtjax.engine import io
 from mtjax.engine.execute import experiment_keys
-from mtjax.engine.study import Shard, run_grid, run_shard
+from mtjax.engine.study import Shard, compile_ahead, run_grid, run_shard
 from mtjax.engine.training import train_shared
 from mtjax.engine.validate import ConfigError, check_finite
 
@@ -65,11 +66,13 @@ class Study:
 
 @contextmanager
 def compile_clock() -> Iterator[list[float]]:
-    """Collects the seconds JAX spends tracing, lowering and compiling inside the block."""
+    """Collects the seconds JAX spends tracing, lowering and compiling inside the block, in
+    this thread."""
     spent: list[float] = []
+    mine = threading.get_ident()  # not the compiles of the next experiment, made meanwhile
 
     def listen(event: str, duration: float, **_) -> None:
-        if event in COMPILE_EVENTS:
+        if event in COMPILE_EVENTS and threading.get_ident() == mine:
             spent.append(duration)
 
     jax.monitoring.register_event_duration_secs_listener(listen)
@@ -77,6 +80,36 @@ def compile_clock() -> Iterator[list[float]]:
         yield spent
     finally:
         jax.monitoring.unregister_event_duration_listener(listen)
+
+
+def compile_experiment(spec: ExperimentSpec) -> None:
+    """Trains the experiment's shared teachers and compiles (or loads) its step loops without
+    running them (:func:`mtjax.engine.study.compile_ahead`): :func:`run_study` does so for the
+    next experiment while one runs, and :func:`run_experiment` then starts at once.
+
+    Best effort: a sharded spec is skipped, and an error is left for :func:`run_experiment` to
+    raise where it would have.
+    """
+    if spec.sharded:
+        return
+    try:
+        teachers = spec.teachers
+        if teachers is not None and not spec.per_run_teachers:
+            _, root = experiment_keys(spec.seed)
+            teachers = train_shared(root, spec.teachers, spec.base, spec.teacher_episodes)
+        compile_ahead(
+            spec.base,
+            spec.axes,
+            seeds=spec.seeds,
+            seed=spec.seed,
+            teachers=teachers,
+            teacher_episodes=spec.teacher_episodes,
+            per_run_teachers=spec.per_run_teachers,
+            chunk=spec.chunk,
+            block=spec.block,
+        )
+    except Exception as err:  # noqa: BLE001  run_experiment meets it again and raises it
+        log.debug("%s: not compiled ahead: %s", spec.name, err)
 
 
 def run_experiment(spec: ExperimentSpec, outdir: Path) -> tuple[pd.DataFrame, dict]:
@@ -241,17 +274,24 @@ def run_study(
     specs = tuple(specs)
     started = time.perf_counter()
     frames, experiments = [], {}
-    for spec in specs:
-        frame, times = run_experiment(spec, outdir)
-        frames.append(frame)
-        experiments[spec.name] = {
-            **times,
-            "n_configs": spec.n_configs,
-            "n_runs": spec.n_configs * spec.seeds,
-            "overrides": list(spec.overrides),
-            "config": spec.config,
-            "info": spec.info.to_dict(),
-        }
+    ahead = ThreadPoolExecutor(1, thread_name_prefix="mtjax-compile-ahead")
+    compiled = [ahead.submit(compile_experiment, s) for s in specs[1:]]
+    try:
+        for spec, ready in zip(specs, [None, *compiled], strict=True):
+            if ready is not None:
+                ready.result()  # its programs are ready (or will compile here)
+            frame, times = run_experiment(spec, outdir)
+            frames.append(frame)
+            experiments[spec.name] = {
+                **times,
+                "n_configs": spec.n_configs,
+                "n_runs": spec.n_configs * spec.seeds,
+                "overrides": list(spec.overrides),
+                "config": spec.config,
+                "info": spec.info.to_dict(),
+            }
+    finally:
+        ahead.shutdown(wait=False, cancel_futures=True)
     episodes = align_episodes(frames)  # one frame per experiment: never copied into one
     if any(s.sharded for s in specs):
         return write_shard(outdir, name, specs, episodes, experiments, config_yaml, started)

@@ -350,12 +350,119 @@ def run_block(
     """
     n_runs, n_episodes = keys.shape[0], params.n_episodes
     chunk = min(chunk or n_episodes, n_episodes)
+    lanes = _lanes(keys, params, teachers, per_run_teachers, mesh, group)
+    lay = lanes.layout
+    place = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.order), tree)  # noqa: E731
+    unplace = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.positions), tree)  # noqa: E731
+    if resume is None:
+        state, first, out = lanes.initial_state(), 0, None
+    else:
+        state, first = place(resume.state), resume.next_episode
+        out = _allocate(resume.metrics, n_runs, n_episodes)
+        for o, m in zip(jax.tree.leaves(out), jax.tree.leaves(resume.metrics), strict=True):
+            o[:, :first] = m
+        if mesh is not None:
+            state = _host_shard(state, lanes.runs)
+    while first < n_episodes:
+        take = min(chunk, n_episodes - first)  # a shorter last chunk compiles once more
+        state, metrics = lanes.advance(state, first, take, stretch)
+        if mesh is not None:  # zero-size leaves (no teachers) come back unsharded: recompiles
+            state = jax.device_put(state, lanes.runs)
+        out = _record(out, jax.device_get(metrics), lay.positions, first, n_episodes)
+        first += take
+        if on_chunk is not None:
+            chunk_metrics = _episodes(out, first - take, first)
+            on_chunk(Progress(block, first, unplace(jax.device_get(state)), chunk_metrics))
+    return unplace(jax.device_get(state)), out
+
+
+def compile_block(
+    keys: PRNGKey,
+    params: RunParams,
+    teachers: Teachers | None,
+    *,
+    per_run_teachers: bool = False,
+    chunk: int | None = None,
+    mesh: Mesh | None = None,
+    group: int | None = None,
+    stretch: int = STRETCH,
+) -> None:
+    """Compiles (or loads from the compile cache) the step loops :func:`run_block` would run on
+    this block, without running them: a later :func:`run_block` of a block of the same shapes
+    and statics calls them at once. Arguments as for :func:`run_block`."""
+    n_episodes = params.n_episodes
+    chunk = min(chunk or n_episodes, n_episodes)
+    lanes = _lanes(keys, params, teachers, per_run_teachers, mesh, group)
+    state = lanes.initial_state()
+    for take in dict.fromkeys((chunk, n_episodes % chunk or chunk)):
+        lanes.advance(state, 0, take, stretch, lower=True).compile()
+
+
+def compile_first_block(
+    keys: PRNGKey,
+    params: RunParams,
+    teachers: Teachers | None,
+    *,
+    block: int,
+    per_run_teachers: bool = False,
+    **compile_kwargs,
+) -> None:
+    """:func:`compile_block` of the first block :func:`run_blocks` would run (every block but
+    perhaps the last has its shapes)."""
+    index = np.arange(block_slices(keys.shape[0], block)[0].stop)
+    take = lambda tree: jax.tree.map(lambda x: _host_take(x, index), tree)  # noqa: E731
+    compile_block(
+        take(keys),
+        take(params),
+        take(teachers) if per_run_teachers else teachers,
+        per_run_teachers=per_run_teachers,
+        **compile_kwargs,
+    )
+
+
+class _Lanes(NamedTuple):
+    """A block's runs placed on the lanes (and sharded over the mesh): what its calls take."""
+
+    layout: Layout
+    keys: PRNGKey
+    params: RunParams
+    teachers: Teachers | None
+    host_params: RunParams  # placed, not sharded: the initial state is made from these
+    n_teachers: int
+    per_run: bool
+    goal_noise: bool
+    mesh: Mesh | None
+    runs: NamedSharding | None
+
+    def initial_state(self) -> RunState:
+        state = _init(self.host_params, self.n_teachers)
+        return state if self.mesh is None else _host_shard(state, self.runs)
+
+    def advance(self, state: RunState, first: int, n: int, stretch: int, lower: bool = False):
+        """The chunk of ``n`` episodes from ``first`` (:func:`_advance`), or its lowering."""
+        call = _advance.lower if lower else _advance
+        return call(
+            self.keys,
+            state,
+            jnp.int32(first),
+            self.params,
+            self.teachers,
+            n=n,
+            per_run=self.per_run,
+            goal_noise=self.goal_noise,
+            group=self.layout.lanes,
+            mesh=self.mesh,
+            stretch=stretch,
+        )
+
+
+def _lanes(keys, params, teachers, per_run_teachers: bool, mesh, group) -> _Lanes:
+    n_runs = keys.shape[0]
     n_teachers = 0 if teachers is None else teachers.q.shape[-3]
     n_devices = 1 if mesh is None else mesh.size
     group = group_for(mesh) if group is None else group
     lay = layout(n_runs, n_devices, group or n_runs)
     place = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.order), tree)  # noqa: E731
-    unplace = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.positions), tree)  # noqa: E731
     budgeted = bool(np.isfinite(np.asarray(params.advice.budget)).any())
     params = replace(params, advice=replace(params.advice, budgeted=budgeted))
     goal_noise = goal_noise_needed(params, teachers) and bool(
@@ -363,41 +470,24 @@ def run_block(
     )
     keys_p, params_p = place(keys), place(params)
     teachers_p = place(teachers) if per_run_teachers else teachers
-    if resume is None:
-        state, first, out = _init(params_p, n_teachers), 0, None
-    else:
-        state, first = place(resume.state), resume.next_episode
-        out = _allocate(resume.metrics, n_runs, n_episodes)
-        for o, m in zip(jax.tree.leaves(out), jax.tree.leaves(resume.metrics), strict=True):
-            o[:, :first] = m
+    host_params, runs = params_p, None
     if mesh is not None:
         runs = NamedSharding(mesh, PartitionSpec("runs"))
-        keys_p, params_p, state = _host_shard((keys_p, params_p, state), runs)
+        keys_p, params_p = _host_shard((keys_p, params_p), runs)
         if per_run_teachers:
             teachers_p = _host_shard(teachers_p, runs)
-    while first < n_episodes:
-        take = min(chunk, n_episodes - first)  # a shorter last chunk compiles once more
-        state, metrics = _advance(
-            keys_p,
-            state,
-            jnp.int32(first),
-            params_p,
-            teachers_p,
-            n=take,
-            per_run=per_run_teachers,
-            goal_noise=goal_noise,
-            group=lay.lanes,
-            mesh=mesh,
-            stretch=stretch,
-        )
-        if mesh is not None:  # zero-size leaves (no teachers) come back unsharded: recompiles
-            state = jax.device_put(state, runs)
-        out = _record(out, jax.device_get(metrics), lay.positions, first, n_episodes)
-        first += take
-        if on_chunk is not None:
-            chunk_metrics = _episodes(out, first - take, first)
-            on_chunk(Progress(block, first, unplace(jax.device_get(state)), chunk_metrics))
-    return unplace(jax.device_get(state)), out
+    return _Lanes(
+        lay,
+        keys_p,
+        params_p,
+        teachers_p,
+        host_params,
+        n_teachers,
+        per_run_teachers,
+        goal_noise,
+        mesh,
+        runs,
+    )
 
 
 class Block(NamedTuple):

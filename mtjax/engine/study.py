@@ -27,6 +27,7 @@ from mtjax.engine.execute import (
     Block,
     Progress,
     block_slices,
+    compile_first_block,
     experiment_keys,
     run_blocks,
     run_mesh,
@@ -110,6 +111,38 @@ def run_grid(
     blocks = _blocks(grid, checkpoint, fresh, devices=devices, progress=progress, on_chunk=on_chunk)
     budget = np.asarray(grid.params.advice.budget)
     return _result(grid.configs, seeds, blocks, _names(teachers), budget)
+
+
+def compile_ahead(
+    base: RunParams,
+    axes: Mapping[str, Sequence[float]] | None = None,
+    *,
+    seeds: int = 50,
+    seed: int = 0,
+    teachers: TeacherProfiles | Teachers | None = None,
+    teacher_episodes: int = 1000,
+    per_run_teachers: bool = False,
+    chunk: int | None = None,
+    block: int | None = None,
+    devices: Sequence[jax.Device] | None = None,
+) -> None:
+    """Compiles (or loads) the step loops :func:`run_grid` of the same arguments would run,
+    without running them, so that its calls start at once. A study compiles its next
+    experiment so while one runs (:func:`mtjax.cli.pipeline.run_study`); XLA compiles on about
+    one core, and the running experiment's step loops leave little of the other idle.
+    """
+    grid = prepare(
+        base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, chunk, block
+    )
+    compile_first_block(
+        grid.keys,
+        grid.params,
+        grid.teachers,
+        block=grid.block,
+        per_run_teachers=grid.per_run_teachers,
+        chunk=grid.chunk,
+        mesh=run_mesh(devices),
+    )
 
 
 def _blocks(grid: Prepared, checkpoint, fresh: bool, **execute_kwargs) -> list[Block]:
