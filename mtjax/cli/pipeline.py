@@ -82,6 +82,28 @@ def compile_clock() -> Iterator[list[float]]:
         jax.monitoring.unregister_event_duration_listener(listen)
 
 
+def _shared_teachers(spec: ExperimentSpec):
+    """The experiment's teachers, trained once from its seed when they are shared; its
+    profiles (trained per run) or None otherwise."""
+    if spec.teachers is None or spec.per_run_teachers:
+        return spec.teachers
+    _, root = experiment_keys(spec.seed)
+    return train_shared(root, spec.teachers, spec.base, spec.teacher_episodes)
+
+
+def _grid_args(spec: ExperimentSpec, teachers) -> dict:
+    """The keywords of :func:`mtjax.engine.study.run_grid` (and ``compile_ahead``) a spec sets."""
+    return {
+        "seeds": spec.seeds,
+        "seed": spec.seed,
+        "teachers": teachers,
+        "teacher_episodes": spec.teacher_episodes,
+        "per_run_teachers": spec.per_run_teachers,
+        "chunk": spec.chunk,
+        "block": spec.block,
+    }
+
+
 def compile_experiment(spec: ExperimentSpec) -> None:
     """Trains the experiment's shared teachers and compiles (or loads) its step loops without
     running them (:func:`mtjax.engine.study.compile_ahead`): :func:`run_study` does so for the
@@ -93,21 +115,7 @@ def compile_experiment(spec: ExperimentSpec) -> None:
     if spec.sharded:
         return
     try:
-        teachers = spec.teachers
-        if teachers is not None and not spec.per_run_teachers:
-            _, root = experiment_keys(spec.seed)
-            teachers = train_shared(root, spec.teachers, spec.base, spec.teacher_episodes)
-        compile_ahead(
-            spec.base,
-            spec.axes,
-            seeds=spec.seeds,
-            seed=spec.seed,
-            teachers=teachers,
-            teacher_episodes=spec.teacher_episodes,
-            per_run_teachers=spec.per_run_teachers,
-            chunk=spec.chunk,
-            block=spec.block,
-        )
+        compile_ahead(spec.base, spec.axes, **_grid_args(spec, _shared_teachers(spec)))
     except Exception as err:  # noqa: BLE001  run_experiment meets it again and raises it
         log.debug("%s: not compiled ahead: %s", spec.name, err)
 
@@ -133,9 +141,7 @@ def run_experiment(spec: ExperimentSpec, outdir: Path) -> tuple[pd.DataFrame, di
     teachers = spec.teachers
     if teachers is not None and not spec.per_run_teachers:
         start = time.perf_counter()
-        _, root = experiment_keys(spec.seed)
-        teachers = train_shared(root, spec.teachers, spec.base, spec.teacher_episodes)
-        teachers = jax.block_until_ready(teachers)
+        teachers = jax.block_until_ready(_shared_teachers(spec))
         times["teacher_training_s"] = time.perf_counter() - start
     log.info(
         "%s: %d configurations x %d seeds x %d episodes",
@@ -145,17 +151,7 @@ def run_experiment(spec: ExperimentSpec, outdir: Path) -> tuple[pd.DataFrame, di
         spec.base.n_episodes,
     )
     checkpoint = outdir / "checkpoint" / spec.name if spec.checkpoint else None
-    grid = {
-        "seeds": spec.seeds,
-        "seed": spec.seed,
-        "teachers": teachers,
-        "teacher_episodes": spec.teacher_episodes,
-        "per_run_teachers": spec.per_run_teachers,
-        "chunk": spec.chunk,
-        "block": spec.block,
-        "progress": None,
-        "checkpoint": checkpoint,
-    }
+    grid = {**_grid_args(spec, teachers), "progress": None, "checkpoint": checkpoint}
     start = time.perf_counter()
     with compile_clock() as compiling:
         if spec.sharded:

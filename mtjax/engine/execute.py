@@ -352,12 +352,11 @@ def run_block(
     chunk = min(chunk or n_episodes, n_episodes)
     lanes = _lanes(keys, params, teachers, per_run_teachers, mesh, group)
     lay = lanes.layout
-    place = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.order), tree)  # noqa: E731
     unplace = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.positions), tree)  # noqa: E731
     if resume is None:
         state, first, out = lanes.initial_state(), 0, None
     else:
-        state, first = place(resume.state), resume.next_episode
+        state, first = _placed(resume.state, lay), resume.next_episode
         out = _allocate(resume.metrics, n_runs, n_episodes)
         for o, m in zip(jax.tree.leaves(out), jax.tree.leaves(resume.metrics), strict=True):
             o[:, :first] = m
@@ -409,15 +408,19 @@ def compile_first_block(
 ) -> None:
     """:func:`compile_block` of the first block :func:`run_blocks` would run (every block but
     perhaps the last has its shapes)."""
-    index = np.arange(block_slices(keys.shape[0], block)[0].stop)
-    take = lambda tree: jax.tree.map(lambda x: _host_take(x, index), tree)  # noqa: E731
+    first = block_slices(keys.shape[0], block)[0]
     compile_block(
-        take(keys),
-        take(params),
-        take(teachers) if per_run_teachers else teachers,
+        *_block_of(keys, params, teachers, first, per_run_teachers),
         per_run_teachers=per_run_teachers,
         **compile_kwargs,
     )
+
+
+def _block_of(keys, params, teachers, runs: slice, per_run_teachers: bool) -> tuple:
+    """The keys, params and teachers of the block of ``runs``, taken on the host."""
+    index = np.arange(runs.start, runs.stop)
+    take = lambda tree: jax.tree.map(lambda x: _host_take(x, index), tree)  # noqa: E731
+    return take(keys), take(params), take(teachers) if per_run_teachers else teachers
 
 
 class _Lanes(NamedTuple):
@@ -456,13 +459,18 @@ class _Lanes(NamedTuple):
         )
 
 
+def _placed(tree, lay: Layout):
+    """``tree``'s leaves (leading run axis) with the runs where ``lay`` puts them, on the host."""
+    return jax.tree.map(lambda x: _host_take(x, lay.order), tree)
+
+
 def _lanes(keys, params, teachers, per_run_teachers: bool, mesh, group) -> _Lanes:
     n_runs = keys.shape[0]
     n_teachers = 0 if teachers is None else teachers.q.shape[-3]
     n_devices = 1 if mesh is None else mesh.size
     group = group_for(mesh) if group is None else group
     lay = layout(n_runs, n_devices, group or n_runs)
-    place = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.order), tree)  # noqa: E731
+    place = functools.partial(_placed, lay=lay)
     budgeted = bool(np.isfinite(np.asarray(params.advice.budget)).any())
     params = replace(params, advice=replace(params.advice, budgeted=budgeted))
     goal_noise = goal_noise_needed(params, teachers) and bool(
@@ -545,12 +553,8 @@ def run_blocks(
     for b, runs in enumerate(block_slices(keys.shape[0], block)):
         if skip is not None and skip(b):
             continue
-        index = np.arange(runs.start, runs.stop)
-        take = lambda tree, index=index: jax.tree.map(lambda x: _host_take(x, index), tree)  # noqa: E731
         state, metrics = run_block(
-            take(keys),
-            take(params),
-            take(teachers) if per_run_teachers else teachers,
+            *_block_of(keys, params, teachers, runs, per_run_teachers),
             per_run_teachers=per_run_teachers,
             block=b,
             resume=None if resume is None else resume(b),
