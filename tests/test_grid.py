@@ -8,12 +8,14 @@ import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pandas as pd
 import pytest
 from conftest import DRIFT_SEED, TEACHER_EPISODES, drift_base, drift_teachers
 
 import mtjax
 from mtjax.engine.execute import experiment_keys
 from mtjax.engine.grid import get_axis, run_keys, set_axis, stack
+from mtjax.engine.results import METRICS, constant_column, episode_frame
 
 BASE = drift_base()
 PROFILES = mtjax.drift_specialists()
@@ -285,3 +287,19 @@ def test_to_dataframe_has_one_row_per_run_and_episode():
         assert row["success"] == result.metrics["success"][c, s, e]
         assert row[names].tolist() == result.metrics["advised"][c, s, e].tolist()
     assert np.array_equal(frame["advised"], frame[names].sum(axis=1))
+
+
+def test_columns_of_one_value_and_string_keys_are_as_numpy_would_give_them():
+    """Strings are built as Arrow arrays; the frame equals the one built from NumPy arrays."""
+    n = 7
+    for value in ("drift", 0.5, 3, np.float32(2.0), True):
+        got = pd.DataFrame({"c": constant_column(value, n)})
+        pd.testing.assert_frame_equal(got, pd.DataFrame({"c": np.full(n, value)}))
+    configs = pd.DataFrame({"rho": [0.2, 0.4, 0.6], "strategy": ["always", "mistake", "ask"]})
+    config = np.array([2, 0, 1, 1])
+    metrics = {name: np.arange(8, dtype=np.float32).reshape(4, 2) for name in METRICS}
+    metrics["advised"] = np.ones((4, 2, 3), np.int32)
+    frame = episode_frame(configs, config, np.arange(4), metrics, experiment="advising")
+    assert frame["strategy"].tolist() == ["ask", "ask", "always", "always", *["mistake"] * 4]
+    assert frame["strategy"].dtype == frame["experiment"].dtype == pd.Series(["x"]).dtype
+    assert frame["rho"].tolist() == [0.6, 0.6, 0.2, 0.2, 0.4, 0.4, 0.4, 0.4]

@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 
 from mtjax.engine.metrics import COUNTER_NAMES
 
@@ -98,9 +99,13 @@ def episode_frame(
       The columns of :meth:`GridResult.to_dataframe`.
     """
     n_runs, n_episodes = metrics["return"].shape
-    frame = {name: np.full(n_runs * n_episodes, v) for name, v in constants.items()}
+    frame = {name: constant_column(v, n_runs * n_episodes) for name, v in constants.items()}
     for name in configs.columns:
-        frame[name] = np.repeat(configs[name].to_numpy()[config], n_episodes)
+        column = configs[name]
+        if isinstance(column.dtype, np.dtype):
+            frame[name] = np.repeat(column.to_numpy()[config], n_episodes)
+        else:  # strings: taken as Arrow arrays, not made Python objects and converted back
+            frame[name] = column.array.take(np.repeat(config, n_episodes))
     frame["seed"] = np.repeat(seed, n_episodes)
     frame["episode"] = np.tile(np.arange(n_episodes), n_runs)
     for name in ("return", "success", "length"):
@@ -113,3 +118,15 @@ def episode_frame(
     for name in (*COUNTER_NAMES, "budget_left"):
         frame[name] = metrics[name].reshape(-1)
     return pd.DataFrame(frame, copy=False)  # a column per array, none copied into a block
+
+
+def constant_column(value, n: int):
+    """``n`` rows of ``value``, of the dtype pandas gives ``np.full(n, value)`` in a DataFrame.
+
+    A string is repeated as one Arrow array: from NumPy's fixed-width strings, pandas converts
+    the rows one by one (0.56 s for an experiment's 1.25 M rows, against 0.08 s).
+    """
+    dtype = pd.DataFrame({"c": np.full(1, value)}).dtypes["c"]
+    if isinstance(dtype, pd.StringDtype) and dtype.storage == "pyarrow":
+        return pd.array(pa.repeat(pa.scalar(value, pa.large_string()), n), dtype=dtype)
+    return np.full(n, value)
