@@ -16,8 +16,14 @@ import pytest
 from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 
-from mtjax.analysis.info import ExperimentInfo
-from mtjax.analysis.tables import CONFIG_KEYS, DEFAULT_KEYS, present_keys, teacher_columns
+from mtjax.analysis.info import ExperimentInfo, reference
+from mtjax.analysis.tables import (
+    CONFIG_KEYS,
+    DEFAULT_KEYS,
+    learning_curve,
+    present_keys,
+    teacher_columns,
+)
 from mtjax.cli import pipeline, report, sweep
 from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
 from mtjax.core.errors import ConfigError
@@ -427,3 +433,28 @@ def test_the_figure_plan_follows_the_experiments_facts():
     names = [t.get_text() for t in ax.get_xticklabels()]
     assert names == list(got["bias"].teachers.names)
     assert ax.get_legend().get_texts()[0].get_text() == "T0 high reward, r_goal=100, r_step=-0.1"
+
+
+def test_the_learning_curves_are_computed_for_the_drawn_configurations_only():
+    got = {s.name: s for s in specs("+exp=paper")}
+    infos = [s.info for s in got.values()]
+    baselines = {i.name: getattr(reference(i, infos), "name", None) for i in infos}
+    plans = {n: report._figure_plan(s, baselines[n]) for n, s in got.items()}
+    drift = _episodes("drift", 3)
+    other = drift.assign(omega=0.5, **{"return": drift["return"] - 1})
+    frames = [pd.concat([drift, other], ignore_index=True), _episodes("baseline", 0)]
+    whole = pipeline.concat_episodes(frames)
+    summary = pipeline.summary_table(pipeline.run_table(whole))
+    wanted = report._curves_wanted(plans, baselines, summary)
+    assert wanted["baseline"] is None and len(wanted["drift"]) == 3 and len(wanted) == 2
+    rows = report._rows_of(frames, wanted)
+    drawn = rows.loc[rows["experiment"] == "drift", ["rho", "omega"]].drop_duplicates()
+    assert len(drawn) == 3 < len(whole[["rho", "omega"]].drop_duplicates())  # of 4
+    assert (rows["experiment"] == "baseline").sum() == len(frames[1])
+    full = learning_curve(whole)
+    picked = set(drawn.itertuples(index=False))
+    pairs = zip(full["rho"], full["omega"], strict=True)
+    keep = full["experiment"].eq("baseline") | pd.Series([p in picked for p in pairs])
+    pd.testing.assert_frame_equal(
+        learning_curve(rows), full[keep].reset_index(drop=True), check_exact=True
+    )

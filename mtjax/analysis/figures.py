@@ -51,7 +51,7 @@ def _of(df: pd.DataFrame, experiment: str) -> pd.DataFrame:
     return df[df["experiment"] == experiment] if "experiment" in df else df
 
 
-def _matches(df: pd.DataFrame, config: Mapping[str, object]) -> pd.Series:
+def matches(df: pd.DataFrame, config: Mapping[str, object]) -> pd.Series:
     """Rows whose key columns equal ``config`` (floats compared with a tolerance)."""
     mask = pd.Series(True, index=df.index)
     for key, value in ((k, v) for k, v in config.items() if k in df):
@@ -280,7 +280,7 @@ def trajectories(
     """
     exp, base = _of(curves, experiment), _of(curves, baseline)
     lines = [
-        (f"{role} ({_config_text(c)})", _curve(exp, _matches(exp, c)), ROLE_COLOURS.get(role), "-")
+        (f"{role} ({_config_text(c)})", _curve(exp, matches(exp, c)), ROLE_COLOURS.get(role), "-")
         for role, c in configs.items()
     ]
     if len(base):
@@ -485,7 +485,7 @@ def pick_best_medium_worst(
     medium = {"rho": 0.6, "omega": 0.6} if medium is None else medium
     best, worst = int(df["mean_return"].idxmax()), int(df["mean_return"].idxmin())
     usable = bool(medium) and all(k in df for k in medium)
-    preferred = _matches(df, medium) if usable else pd.Series(False, index=df.index)
+    preferred = matches(df, medium) if usable else pd.Series(False, index=df.index)
     if preferred.any():
         mid = int(preferred.idxmax())
     else:

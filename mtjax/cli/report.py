@@ -15,6 +15,7 @@ from functools import partial
 from pathlib import Path
 from typing import NamedTuple
 
+import numpy as np
 import pandas as pd
 
 from mtjax.analysis import figures as fig
@@ -62,6 +63,14 @@ def _trajectories(p, c, s, r, *, name, tau, baseline):
     return fig.trajectories(c, p, best, tau, experiment=name, baseline=baseline or "")
 
 
+def _curve_configs(stem: str, name: str, summary: pd.DataFrame) -> list[dict] | None:
+    """The configurations of experiment ``name`` whose learning curves figure ``stem`` draws
+    (None: all of them)."""
+    if stem == "trajectories":
+        return list(fig.pick_best_medium_worst(summary, name).values())
+    return None
+
+
 def _baseline_curve(p, c, s, r, *, name, tau):
     return fig.baseline_curve(c, p, tau, 20, name)
 
@@ -102,17 +111,46 @@ def _needs_curves(stem: str) -> bool:
     return stem in ("trajectories", "baseline_curve")
 
 
-def _rows_of(frames: Sequence[pd.DataFrame], experiments: set[str]) -> pd.DataFrame | None:
-    """The :func:`curve_columns` of the experiments' rows, as one frame (None without rows);
-    a frame of wanted experiments only is not filtered (a column selection copies nothing)."""
+def _rows_of(
+    frames: Sequence[pd.DataFrame], wanted: dict[str, list[dict] | None]
+) -> pd.DataFrame | None:
+    """The :func:`curve_columns` of the rows of each experiment of ``wanted`` in the
+    configurations it lists (None: all its rows), as one frame (None without rows). A frame
+    whose rows are all wanted is not filtered (a column selection copies nothing)."""
     parts = []
     for frame in frames:
-        mask = frame["experiment"].isin(experiments)
+        mask = np.zeros(len(frame), bool)
+        for name, configs in wanted.items():
+            rows = (frame["experiment"] == name).to_numpy()
+            if configs is not None and rows.any():
+                picked = [fig.matches(frame, c).to_numpy() for c in configs]
+                rows = rows & np.logical_or.reduce(picked)
+            mask = mask | rows
         if mask.all():
             parts.append(frame[curve_columns(frame)])
         elif mask.any():
             parts.append(frame.loc[mask, curve_columns(frame)])
     return pd.concat(parts, ignore_index=True) if parts else None
+
+
+def _curves_wanted(
+    plans: dict[str, list], baselines: dict[str, str | None], summary: pd.DataFrame
+) -> dict[str, list[dict] | None]:
+    """Experiment -> the configurations whose learning curves some figure draws (None: all):
+    the trajectories figure draws three of a grid's, so only their rows are reduced."""
+    wanted: dict[str, list[dict] | None] = {}
+
+    def want(name: str, configs: list[dict] | None) -> None:
+        known = wanted.get(name, [])
+        wanted[name] = None if configs is None or known is None else [*known, *configs]
+
+    for name, plan in plans.items():
+        for stem, _ in plan:
+            if _needs_curves(stem):
+                want(name, _curve_configs(stem, name, summary))
+                if baselines[name] is not None:
+                    want(baselines[name], None)
+    return wanted
 
 
 def start_figures(
@@ -144,9 +182,7 @@ def start_figures(
     for path, stem, draw in jobs:
         if not _needs_curves(stem):
             drawing.draw(path, draw, (None, summary, runs))
-    wanted = {n for n, plan in plans.items() if any(_needs_curves(stem) for stem, _ in plan)}
-    wanted |= {baselines[n] for n in wanted if baselines[n] is not None}
-    rows = _rows_of(episodes, wanted)
+    rows = _rows_of(episodes, _curves_wanted(plans, baselines, summary))
     curves = learning_curve(rows) if rows is not None else None
     for path, stem, draw in jobs:
         if _needs_curves(stem):
