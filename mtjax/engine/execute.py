@@ -329,6 +329,9 @@ def run_block(
 ) -> tuple[RunState, EpisodeMetrics]:
     """Runs one block of runs to the end, chunk by chunk.
 
+    Each chunk is dispatched before the host takes the one before it (its metrics copied,
+    ``on_chunk`` called), so the devices do not wait for that work.
+
     Args:
       keys: (B,) run keys.
       params: run params with a leading (B,) axis.
@@ -339,7 +342,8 @@ def run_block(
       block: this block's index, passed on to ``on_chunk``.
       resume: a :class:`Progress` of this block to continue from, its ``metrics`` holding every
         episode done so far.
-      on_chunk: called after every chunk with the block's :class:`Progress`.
+      on_chunk: called after every chunk with the block's :class:`Progress`, while the next
+        chunk runs; what it raises drops that next chunk.
       group: runs per device that step together (default :func:`group_for` the devices; 0 is
         every run of a device in one group; consecutive runs: configuration-major grids
         keep a configuration's seeds, which finish at similar times, together).
@@ -362,17 +366,38 @@ def run_block(
             o[:, :first] = m
         if mesh is not None:
             state = _host_shard(state, lanes.runs)
+
+    def taken(out, done: _Chunk):
+        """The host's share of a finished chunk: its metrics recorded, ``on_chunk`` told."""
+        out = _record(out, jax.device_get(done.metrics), lay.positions, done.first, n_episodes)
+        if on_chunk is not None:
+            end = done.first + done.n
+            chunk_metrics = _episodes(out, done.first, end)
+            on_chunk(Progress(block, end, unplace(jax.device_get(done.state)), chunk_metrics))
+        return out
+
+    running = None
     while first < n_episodes:
         take = min(chunk, n_episodes - first)  # a shorter last chunk compiles once more
         state, metrics = lanes.advance(state, first, take, stretch)
         if mesh is not None:  # zero-size leaves (no teachers) come back unsharded: recompiles
             state = jax.device_put(state, lanes.runs)
-        out = _record(out, jax.device_get(metrics), lay.positions, first, n_episodes)
+        if running is not None:  # the chunk before, taken while this one runs
+            out = taken(out, running)
+        running = _Chunk(first, take, state, metrics)
         first += take
-        if on_chunk is not None:
-            chunk_metrics = _episodes(out, first - take, first)
-            on_chunk(Progress(block, first, unplace(jax.device_get(state)), chunk_metrics))
+    if running is not None:
+        out = taken(out, running)
     return unplace(jax.device_get(state)), out
+
+
+class _Chunk(NamedTuple):
+    """A chunk dispatched to the devices: its first episode, length and (future) outputs."""
+
+    first: int
+    n: int
+    state: RunState
+    metrics: EpisodeMetrics
 
 
 def compile_block(

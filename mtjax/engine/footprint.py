@@ -27,7 +27,8 @@ from mtjax.engine.metrics import COUNTERS
 # steps (int32) and score (float32).
 RECORD_BYTES, RECORD_TEACHER_BYTES = 9 + 4 * len(COUNTERS), 8
 # Bytes per run and episode of a chunk in flight: its episode table (10 uint32 words), the
-# stretch's result buffers (3 words, 4 float32 per teacher) and the records it hands back.
+# stretch's result buffers (3 words, 4 float32 per teacher) and the records it hands back; the
+# records of the chunk before it are held too, while the host takes them.
 WORK_BYTES, WORK_TEACHER_BYTES = 52, 16
 # Bytes per run of its stacked params, key and placement indices (about 60 scalars).
 RUN_BYTES = 256
@@ -105,11 +106,11 @@ def grid_needs(size: GridSize, *, holds_all: bool, checkpoint: bool, files: bool
     memory = {
         # a finished block's chunks are joined into one array, and with holds_all the blocks too
         "episode records": 2 * held * size.n_episodes * size.record,
-        "Q-tables": (held + 2 * block) * size.state,
+        "Q-tables": (held + 3 * block) * size.state,
         "teachers": teachers * (runs if size.per_run_teachers else 1),
         "the chunk in flight": block
         * size.chunk_episodes
-        * (WORK_BYTES + WORK_TEACHER_BYTES * size.n_teachers + size.record),
+        * (WORK_BYTES + WORK_TEACHER_BYTES * size.n_teachers + 2 * size.record),
         "params and keys": runs * RUN_BYTES,
     }
     disk = {}
@@ -119,7 +120,7 @@ def grid_needs(size: GridSize, *, holds_all: bool, checkpoint: bool, files: bool
         disk["episode files"] = runs * size.n_episodes * size.record
     device = {
         "the chunk in flight": memory["the chunk in flight"],
-        "Q-tables": 2 * block * size.state,
+        "Q-tables": 3 * block * size.state,
         "teachers": teachers * (block if size.per_run_teachers else 1),
     }
     return Needs(memory, disk, device)
