@@ -19,6 +19,7 @@ import pytest
 
 import mtjax
 from mtjax.core.qlearning import greedy
+from mtjax.core.types import replace
 from mtjax.engine.execute import experiment_keys, run_block
 from mtjax.engine.grid import product, run_keys, stack
 from mtjax.engine.reference import reference_run
@@ -192,3 +193,38 @@ def test_the_counted_wrong_advice_is_the_wrong_branch():
     n = int(advised[omega == 0.2].sum())
     half = 5 * np.sqrt(0.8 * 0.2 / n)
     assert abs(share - 0.8) < half
+
+
+def test_each_chunk_is_dispatched_before_the_host_takes_the_one_before(monkeypatch):
+    """The devices never wait for the host: chunk k + 1 is dispatched before on_chunk sees
+    chunk k, and the progress handed on is chunk k's (the results are those of one call)."""
+    from mtjax.engine import execute
+
+    keys, params, teachers, want = case("bias")
+    events = []
+    advance = execute._Lanes.advance
+
+    def dispatched(self, state, first, n, stretch, lower=False):
+        events.append(("dispatch", first))
+        return advance(self, state, first, n, stretch, lower)
+
+    monkeypatch.setattr(execute._Lanes, "advance", dispatched)
+    progress = []
+
+    def on_chunk(p):
+        events.append(("taken", p.next_episode))
+        progress.append(p)
+
+    got = run_block(keys, params, teachers, chunk=5, on_chunk=on_chunk)
+    assert events == [
+        ("dispatch", 0), ("dispatch", 5), ("taken", 5), ("dispatch", 10), ("taken", 10),
+        ("taken", 12),
+    ]  # fmt: skip
+    assert_same(got, want)
+    state, metrics = want
+    for p in progress:  # each chunk's own metrics and state, not the next one's
+        start, stop = p.next_episode - p.metrics.ret.shape[1], p.next_episode
+        np.testing.assert_array_equal(p.metrics.ret, metrics.ret[:, start:stop])
+    first_five = run_block(keys, replace(params, n_episodes=5), teachers)
+    np.testing.assert_array_equal(progress[0].state.q, first_five[0].q)
+    np.testing.assert_array_equal(progress[-1].state.q, state.q)
