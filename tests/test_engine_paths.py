@@ -228,3 +228,26 @@ def test_each_chunk_is_dispatched_before_the_host_takes_the_one_before(monkeypat
     first_five = run_block(keys, replace(params, n_episodes=5), teachers)
     np.testing.assert_array_equal(progress[0].state.q, first_five[0].q)
     np.testing.assert_array_equal(progress[-1].state.q, state.q)
+
+
+def test_shared_teachers_ignore_advice_and_selection_and_compile_once():
+    """Teachers learn alone: bases that differ only in advice, selection, drift sequence or the
+    profiles' names train the same teachers with one compiled program."""
+    from mtjax.engine import training
+
+    base, profiles = mtjax.drift_run(), mtjax.drift_specialists()
+    key = jax.random.key(5)
+    want = jax.jit(training.train_teachers, static_argnames=("episodes",))(key, profiles, base, 20)
+    first = train_shared(key, profiles, base, 20)
+    compiled = training._train_shared._cache_size()
+    other = replace(
+        base,
+        selection=SP(rule="ucb"),
+        advice=AP(strategy="mistake", budget=500.0),
+        goals=base.goals[:2],
+    )
+    second = train_shared(key, replace(profiles, names=tuple("abcde")), other, 20)
+    assert training._train_shared._cache_size() == compiled
+    for got in (first, second):
+        for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+            np.testing.assert_array_equal(a, b)

@@ -7,6 +7,8 @@ import functools
 import jax
 import jax.numpy as jnp
 
+from mtjax.core.advice import advice_params
+from mtjax.core.selection import selection_params
 from mtjax.core.teachers import TeacherProfiles, Teachers
 from mtjax.core.types import PRNGKey, replace
 from mtjax.engine.rollout import RunParams, run
@@ -51,9 +53,22 @@ def train_teachers(
     return Teachers(q=q, goal=profiles.goal, reward=profiles.reward)
 
 
-@functools.partial(jax.jit, static_argnames=("episodes",))
 def train_shared(key: PRNGKey, profiles: TeacherProfiles, base: RunParams, episodes: int):
-    """Compiled :func:`mtjax.core.teachers.train_teachers` (one teacher set for an experiment)."""
+    """Compiled :func:`train_teachers` (one teacher set for an experiment).
+
+    Teachers learn alone, each on its own goal, and their names are labels, so ``base``'s
+    advice and selection settings and drift sequence and the profiles' names are set aside
+    before the call: experiments that differ only there (a sweep over selection rules or advice
+    strategies, in one process) share one traced and compiled program.
+    """
+    alone = replace(
+        base, advice=advice_params(), selection=selection_params(), goals=base.goals[:1]
+    )
+    return _train_shared(key, replace(profiles, names=()), alone, episodes)
+
+
+@functools.partial(jax.jit, static_argnames=("episodes",))
+def _train_shared(key: PRNGKey, profiles: TeacherProfiles, base: RunParams, episodes: int):
     return train_teachers(key, profiles, base, episodes)
 
 
