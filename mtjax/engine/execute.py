@@ -353,7 +353,6 @@ def run_block(
       The final state and metrics (host arrays, leading (B, n_episodes) axes).
     """
     n_runs, n_episodes = keys.shape[0], params.n_episodes
-    chunk = min(chunk or n_episodes, n_episodes)
     lanes = _lanes(keys, params, teachers, per_run_teachers, mesh, group)
     lay = lanes.layout
     unplace = lambda tree: jax.tree.map(lambda x: _host_take(x, lay.positions), tree)  # noqa: E731
@@ -377,18 +376,24 @@ def run_block(
         return out
 
     running = None
-    while first < n_episodes:
-        take = min(chunk, n_episodes - first)  # a shorter last chunk compiles once more
-        state, metrics = lanes.advance(state, first, take, stretch)
+    for start, take in _chunks(first, n_episodes, chunk):
+        state, metrics = lanes.advance(state, start, take, stretch)
         if mesh is not None:  # zero-size leaves (no teachers) come back unsharded: recompiles
             state = jax.device_put(state, lanes.runs)
         if running is not None:  # the chunk before, taken while this one runs
             out = taken(out, running)
-        running = _Chunk(first, take, state, metrics)
-        first += take
+        running = _Chunk(start, take, state, metrics)
     if running is not None:
         out = taken(out, running)
     return unplace(jax.device_get(state)), out
+
+
+def _chunks(first: int, n_episodes: int, chunk: int | None) -> list[tuple[int, int]]:
+    """(first episode, length) of each chunk from episode ``first``: ``chunk`` episodes each
+    (None: all), the last one shorter where they do not divide ``n_episodes`` (it compiles once
+    more)."""
+    size = min(chunk or n_episodes, n_episodes)
+    return [(e, min(size, n_episodes - e)) for e in range(first, n_episodes, size)]
 
 
 class _Chunk(NamedTuple):
@@ -414,11 +419,9 @@ def compile_block(
     """Compiles (or loads from the compile cache) the step loops :func:`run_block` would run on
     this block, without running them: a later :func:`run_block` of a block of the same shapes
     and statics calls them at once. Arguments as for :func:`run_block`."""
-    n_episodes = params.n_episodes
-    chunk = min(chunk or n_episodes, n_episodes)
     lanes = _lanes(keys, params, teachers, per_run_teachers, mesh, group)
     state = lanes.initial_state()
-    for take in dict.fromkeys((chunk, n_episodes % chunk or chunk)):
+    for take in dict.fromkeys(take for _, take in _chunks(0, params.n_episodes, chunk)):
         lanes.advance(state, 0, take, stretch, lower=True).compile()
 
 
