@@ -32,30 +32,52 @@ def _scatter(x: Array, index: tuple[Array, ...], value: Array, add: bool) -> Arr
     return at.add(value, mode="drop") if add else at.set(value, mode="drop")
 
 
-def _dynamic(x: Array, lead: tuple[Array, ...], index: tuple[Array, ...], value, add: bool):
-    """Writes ``value`` at ``lead + index`` of ``x`` with one dynamic slice update."""
-    start, inside = list(lead), jnp.bool_(True)
-    for axis, i in enumerate(index, start=len(lead)):
+def _in_range(x: Array, first: int, index: tuple[Array, ...]) -> tuple[list[Array], Array]:
+    """``index`` into axes ``first, first + 1, ...`` of ``x``: each wrapped (negative counts
+    from the end) and clipped into range, and whether all of them were in range. Elementwise,
+    so under ``vmap`` it is done for every lane at once, outside the lane loop."""
+    start, inside = [], jnp.bool_(True)
+    for axis, i in enumerate(index, start=first):
         n = x.shape[axis]
-        i = jnp.where(i < 0, i + n, i).astype(jnp.int32)
+        i = jnp.asarray(i).astype(jnp.int32)
+        i = jnp.where(i < 0, i + n, i)
         inside = inside & (i >= 0) & (i < n)
         start.append(jnp.clip(i, 0, n - 1))
+    return start, inside
+
+
+def _write(x: Array, start: list[Array], inside: Array, value: Array, add: bool) -> Array:
+    """Writes ``value`` at ``start`` (in range: nothing is wrapped) of ``x`` if ``inside``."""
     rest = x.shape[len(start) :]
-    start += [jnp.int32(0)] * len(rest)
-    sizes = (1,) * (len(lead) + len(index)) + rest
-    old = jax.lax.dynamic_slice(x, start, sizes)
+    start = start + [jnp.int32(0)] * len(rest)
+    sizes = (1,) * (x.ndim - len(rest)) + rest
+    old = jax.lax.dynamic_slice(x, start, sizes, allow_negative_indices=False)
     new = jnp.reshape(value, sizes).astype(x.dtype)
     new = old + new if add else new
-    return jax.lax.dynamic_update_slice(x, jnp.where(inside, new, old), start)
+    new = jnp.where(inside, new, old)
+    return jax.lax.dynamic_update_slice(x, new, start, allow_negative_indices=False)
+
+
+def _dynamic(x: Array, index: tuple[Array, ...], value: Array, add: bool) -> Array:
+    """One run's write: one dynamic slice update."""
+    start, inside = _in_range(x, 0, index)
+    return _write(x, start, inside, value, add)
 
 
 def lane_loop(x: Array, index: tuple[Array, ...], value: Array, add: bool) -> Array:
-    """The batched write as a loop over the leading (lane) axis of every argument."""
+    """The batched write as a loop over the leading (lane) axis of every argument.
+
+    The indices are wrapped, clipped and checked for every lane before the loop (vector work);
+    the loop itself only reads each lane's start and writes its row. Done inside the loop, that
+    scalar arithmetic was ~15% of a step of the drift study."""
+    start, inside = _in_range(x, 1, index)
+    inside = jnp.broadcast_to(inside, x.shape[:1])
+
+    def at(a, k):
+        return jax.lax.dynamic_index_in_dim(a, k, keepdims=False, allow_negative_indices=False)
 
     def lane(k, x):
-        mine = tuple(jax.lax.dynamic_index_in_dim(i, k, keepdims=False) for i in index)
-        v = jax.lax.dynamic_index_in_dim(value, k, keepdims=False)
-        return _dynamic(x, (k,), mine, v, add)
+        return _write(x, [k] + [at(i, k) for i in start], at(inside, k), at(value, k), add)
 
     return jax.lax.fori_loop(0, x.shape[0], lane, x)
 
@@ -68,7 +90,7 @@ def lane_scatter(x: Array, index: tuple[Array, ...], value: Array, add: bool) ->
 def _writer(add: bool):
     @custom_vmap
     def write(x, index, value):
-        return _dynamic(x, (), index, value, add)
+        return _dynamic(x, index, value, add)
 
     @write.def_vmap
     def _batched(axis_size, in_batched, x, index, value):
