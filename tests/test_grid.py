@@ -15,7 +15,8 @@ from conftest import DRIFT_SEED, TEACHER_EPISODES, drift_base, drift_teachers
 import mtjax
 from mtjax.engine.execute import experiment_keys
 from mtjax.engine.grid import get_axis, run_keys, set_axis, stack
-from mtjax.engine.results import METRICS, constant_column, episode_frame
+from mtjax.engine.results import METRICS, constant_column, episode_frame, named_metrics
+from mtjax.engine.rollout import EpisodeMetrics
 
 BASE = drift_base()
 PROFILES = mtjax.drift_specialists()
@@ -303,3 +304,21 @@ def test_columns_of_one_value_and_string_keys_are_as_numpy_would_give_them():
     assert frame["strategy"].tolist() == ["ask", "ask", "always", "always", *["mistake"] * 4]
     assert frame["strategy"].dtype == frame["experiment"].dtype == pd.Series(["x"]).dtype
     assert frame["rho"].tolist() == [0.6, 0.6, 0.2, 0.2, 0.4, 0.4, 0.4, 0.4]
+
+
+@pytest.mark.parametrize("budget", [[np.inf, np.inf], [np.inf, 3.0]])
+def test_budget_left_is_the_budget_less_the_advised_steps_so_far(budget):
+    rng = np.random.default_rng(0)
+    advised = rng.integers(0, 4, (2, 6, 5)).astype(np.int32)  # runs × episodes × teachers
+    metrics = EpisodeMetrics(
+        ret=np.zeros((2, 6), np.float32),
+        success=np.zeros((2, 6), bool),
+        length=np.ones((2, 6), np.int32),
+        advised=advised,
+        scores=np.zeros((2, 6, 5), np.float32),
+        counts=np.zeros((2, 6, 2), np.int32),
+    )
+    left = named_metrics(metrics, np.asarray(budget))["budget_left"]
+    want = np.asarray(budget)[:, None] - np.cumsum(advised.sum(axis=-1), axis=-1)
+    assert left.dtype == np.float32
+    np.testing.assert_array_equal(left, want.astype(np.float32))

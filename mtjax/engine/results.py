@@ -25,8 +25,12 @@ def named_metrics(metrics, budget: np.ndarray) -> dict[str, np.ndarray]:
     named = {name: np.asarray(getattr(metrics, f)) for name, f in pairs}
     counts = np.asarray(metrics.counts)
     named.update({name: counts[..., i] for i, name in enumerate(COUNTER_NAMES)})
+    budget = np.asarray(budget, np.float64)
+    if np.isposinf(budget).all():  # no budget anywhere: inf less any count is inf
+        named["budget_left"] = np.full(named["length"].shape, np.inf, np.float32)
+        return named
     spent = np.cumsum(named["advised"].sum(axis=-1), axis=-1, dtype=np.float64)
-    budget = np.asarray(budget, np.float64).reshape(-1, *([1] * (spent.ndim - 1)))
+    budget = budget.reshape(-1, *([1] * (spent.ndim - 1)))
     named["budget_left"] = (budget - spent).astype(np.float32)
     return named
 
