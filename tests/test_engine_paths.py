@@ -251,3 +251,14 @@ def test_shared_teachers_ignore_advice_and_selection_and_compile_once():
     for got in (first, second):
         for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
             np.testing.assert_array_equal(a, b)
+
+
+def test_fence_returns_its_input_over_the_range_it_is_used_on():
+    from mtjax.engine.rollout import fence
+
+    x = jnp.asarray([0, 1, 3, 4, 399, -1, -(2**24) + 1, 2**24 - 1], jnp.int32)
+    out = jax.jit(lambda x, t: fence(x, jnp.minimum(t, 0) + 1))(x, jnp.int32(5))
+    assert out.dtype == jnp.int32
+    np.testing.assert_array_equal(out, x)
+    hlo = jax.jit(lambda x, one: fence(x, one)).lower(x, jnp.int32(1)).compile().as_text()
+    assert "divide" in hlo  # the runtime 1 is not folded away

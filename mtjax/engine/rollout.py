@@ -472,15 +472,19 @@ def play_step(
 
 
 def fence(x: Array, one: Array) -> Array:
-    """``x`` unchanged (an int32 divided by a runtime 1), computed once for all its consumers.
+    """``x`` unchanged (an int32 of magnitude below 2**24, divided as float32 by a runtime 1),
+    computed once for all its consumers.
 
     XLA on CPU fuses an elementwise chain into every consumer and recomputes it there, for each
     element of each consumer's output; a step's decision feeds some twenty consumers, several of
     them per-teacher rows, so the step cost several times its arithmetic. XLA does not duplicate
-    an integer division by a value it cannot see (``optimization_barrier`` does not survive to
-    fusion on CPU), so the chain up to here is computed once and its result is materialised.
+    a division by a value it cannot see (``optimization_barrier`` does not survive to fusion on
+    CPU), so the chain up to here is computed once and its result is materialised. The values
+    fenced are small (a teacher, an action, a cell times 4), so float32 holds them exactly;
+    a float division is one instruction where x86 has no vector integer division (bias study,
+    one device: 16.7-17.2 -> 17.7-18.6 M steps/s against ``lax.div`` on int32).
     """
-    return jax.lax.div(x, one)
+    return (x.astype(jnp.float32) / one.astype(jnp.float32)).astype(x.dtype)
 
 
 def _snapshot(ledger: Array) -> Array:
