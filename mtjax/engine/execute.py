@@ -21,10 +21,12 @@ from mtjax.core.teachers import Teachers
 from mtjax.core.types import PRNGKey, replace
 from mtjax.engine.rollout import (
     EpisodeMetrics,
+    Play,
     RunParams,
     RunState,
     goal_noise_needed,
     init_state,
+    lane_uniforms,
     play_init,
     play_result,
     play_step,
@@ -78,20 +80,27 @@ def play_lanes(state, tables, *, params, teachers, lookup, goal_noise: bool, per
 
     The loop runs while any lane still plays; finished lanes idle (``advance`` leaves them
     unchanged). Its predicate is one flag for the batch, so, unlike ``vmap`` of the one-run
-    loop, no lane's carry is re-selected every step.
+    loop, no lane's carry is re-selected every step. The next step's uniforms are drawn for
+    all lanes at once, outside the step's ``vmap``, and carried (uniforms, lanes): the hash then
+    runs along whole vectors of lanes (drift, one device: +7% steps/s).
     """
     t_axis = 0 if per_run else None
+    axes = Play(*[0] * len(Play._fields))._replace(u=1)  # uniforms carried lane-last
     step = jax.vmap(
-        functools.partial(play_step, goal_noise=goal_noise), in_axes=(0, 0, 0, t_axis, t_axis)
+        functools.partial(play_step, goal_noise=goal_noise, draw_uniforms=False),
+        in_axes=(axes, 0, 0, t_axis, t_axis),
+        out_axes=axes,
     )
     init = jax.vmap(functools.partial(play_init, goal_noise=goal_noise), in_axes=(0, 0, 0, t_axis))
-    start = init(state, tables, params, teachers)
+    with_teachers = teachers is not None
+    draw = lambda c: c._replace(u=lane_uniforms(c.now, c.t, params, with_teachers))  # noqa: E731
+    start = draw(init(state, tables, params, teachers))
     carry = jax.lax.while_loop(
         lambda c: jnp.min(c.ep) < tables.shape[1],  # a lane still plays
-        lambda c: step(c, tables, params, teachers, lookup),
+        lambda c: draw(step(c, tables, params, teachers, lookup)),
         start,
     )
-    return jax.vmap(play_result)(carry, start)
+    return jax.vmap(play_result, in_axes=(axes, axes))(carry, start)
 
 
 def play_stretches(state, tables, params, teachers, lookup, *, stretch: int, **kw):

@@ -89,7 +89,8 @@ class Play(NamedTuple):
     t: Array  # () int32 steps taken in this episode
     ret: Array  # () float32 return so far
     now: Array  # (TABLE_WORDS,) uint32 the episode table's row of this episode
-    u: Array  # (len(plan.offset),) float32 this step's uniforms, those uniform_plan draws
+    u: Array  # (len(plan.offset),) float32 this step's uniforms, those uniform_plan draws (in
+    # execute.play_lanes' batch of lanes, lane-last: (len(plan.offset), lanes))
     z: tuple[Array, Array]  # () float32 this step's perceived-goal offset (row, col)
     out: Array  # (n, 3) uint32 return (float bits), success and length of finished episodes
     books: Array  # (n, 2 * n_teachers + len(COUNTERS)) float32 :func:`_snapshot` of the ledger
@@ -191,7 +192,8 @@ def play_init(
     """The loop's carry at the start of the table's first episode."""
     n, n_teachers = table.shape[0], state.scores.total.shape[0]
     now, t = table[0], jnp.int32(0)
-    u, z = _draws(now, t, params, teachers, goal_noise)
+    u = lane_uniforms(now, t, params, teachers is not None)
+    z = _goal_offset_at(now, t, params, goal_noise)
     return Play(
         q=state.q,
         ledger=jnp.pad(ledger_of(state.scores), ((0, 0), (0, len(COUNTERS)))),
@@ -208,27 +210,33 @@ def play_init(
     )
 
 
-def _draws(now: Array, t: Array, params: RunParams, teachers, goal_noise: bool):
-    """Step ``t``'s uniforms and goal offset in the episode of table row ``now``.
+def _goal_offset_at(now: Array, t: Array, params: RunParams, goal_noise: bool):
+    """Step ``t``'s perceived-goal offset (row, col) in the episode of table row ``now``."""
+    if not goal_noise:
+        return jnp.float32(0), jnp.float32(0)
+    row = jnp.int32(0) if params.advice.sigma_per_episode else t
+    k_goal = now[K_GOAL : K_GOAL + 2]
+    return tuple(prng.normal(k_goal, (row * 2 + i).astype(jnp.uint32)) for i in range(2))
 
-    They are drawn one step ahead and carried: computed where they are used, XLA fuses the
-    20-round hash into every consumer and recomputes it for each element of each consumer's
-    output, which cost several times the rest of the step.
+
+def lane_uniforms(now: Array, t: Array, params: RunParams, with_teachers: bool) -> Array:
+    """The uniforms :func:`uniform_plan` draws at step ``t`` of the episode of table row ``now``.
+
+    They are drawn one step ahead and carried (as the goal offsets are): computed where they
+    are used, XLA fuses the 20-round hash into every consumer and recomputes it for each element
+    of each consumer's output, which cost several times the rest of the step.
+
+    ``now`` is (..., TABLE_WORDS) and ``t`` (...): one run, or a batch of lanes with the lane
+    axis last in the result, (len(plan.offset), lanes). Drawn that way outside the ``vmap`` of
+    the step (``execute.play_lanes``), the hash runs along the lanes, whole vectors of them;
+    under the ``vmap`` it ran along one lane's few uniforms, lane after lane.
     """
-    k_uniform = now[K_UNIFORM : K_UNIFORM + 2]
-    plan = uniform_plan(params, teachers is not None)
-    offset = jnp.asarray(plan.offset, jnp.int32)
-    if plan.n_extra:
-        counters = t * jnp.asarray(plan.stride, jnp.int32) + offset
-    else:
-        counters = t * N_UNIFORMS + offset
-    u = prng.uniform(k_uniform, counters.astype(jnp.uint32))
-    z = (jnp.float32(0), jnp.float32(0))
-    if goal_noise:
-        row = jnp.int32(0) if params.advice.sigma_per_episode else t
-        k_goal = now[K_GOAL : K_GOAL + 2]
-        z = tuple(prng.normal(k_goal, (row * 2 + i).astype(jnp.uint32)) for i in range(2))
-    return u, z
+    plan = uniform_plan(params, with_teachers)
+    lanes = (1,) * jnp.ndim(t)
+    stride = jnp.asarray(plan.stride, jnp.int32).reshape(-1, *lanes)
+    offset = jnp.asarray(plan.offset, jnp.int32).reshape(-1, *lanes)
+    key = now[None, ..., K_UNIFORM : K_UNIFORM + 2]
+    return prng.uniform(key, (t * stride + offset).astype(jnp.uint32))
 
 
 class UniformPlan(NamedTuple):
@@ -383,9 +391,19 @@ def transition(c: Play, d: Decision, params: RunParams, teachers, one: Array) ->
 
 
 def advance(
-    c: Play, d: Decision, e: Transition, table: Array, params: RunParams, teachers, goal_noise
+    c: Play,
+    d: Decision,
+    e: Transition,
+    table: Array,
+    params: RunParams,
+    teachers,
+    goal_noise,
+    draw_uniforms: bool = True,
 ) -> Play:
-    """Learns from the transition, records a finished episode and starts the next one."""
+    """Learns from the transition, records a finished episode and starts the next one.
+
+    With ``draw_uniforms`` False the carry's uniforms are left as they are, for the caller to
+    draw (:func:`lane_uniforms`)."""
     n = table.shape[0]
     active = playing(c)
     agent = params.agent
@@ -419,7 +437,8 @@ def advance(
     keep = lambda new, old: jnp.where(active, new, old)  # noqa: E731
     zero = lambda x: jnp.where(restart, jnp.zeros_like(x), x)  # noqa: E731
     now, t = jnp.where(restart, following, c.now), zero(keep(e.t, c.t))
-    u, z = _draws(now, t, params, teachers, goal_noise)
+    u = lane_uniforms(now, t, params, teachers is not None) if draw_uniforms else c.u
+    z = _goal_offset_at(now, t, params, goal_noise)
     return Play(
         q=q,
         ledger=ledger,
@@ -443,6 +462,7 @@ def play_step(
     teachers: Teachers | None,
     lookup: Array | None,
     goal_noise: bool,
+    draw_uniforms: bool = True,
 ) -> Play:
     """One step of the run; the step after an episode's last one starts the next episode.
 
@@ -456,6 +476,8 @@ def play_step(
       teachers: the advisers, or None for Q-learning alone.
       lookup: :func:`teacher_lookup` of ``teachers``.
       goal_noise: static; False skips drawing the perceived-goal offsets, exact where σ = 0.
+      draw_uniforms: static; False leaves the next step's uniforms to the caller
+        (:func:`lane_uniforms` across a batch of lanes).
 
     Returns:
       The carry after the step; unchanged once the stretch is done.
@@ -468,7 +490,7 @@ def play_step(
     d = decide(c, teacher, params, teachers, lookup)
     d = d._replace(action=fence(d.action, one))
     e = transition(c, d, params, teachers, one)
-    return advance(c, d, e, table, params, teachers, goal_noise)
+    return advance(c, d, e, table, params, teachers, goal_noise, draw_uniforms)
 
 
 def fence(x: Array, one: Array) -> Array:
