@@ -42,6 +42,25 @@ def test_one_run_and_vmap_write_what_at_writes(add):
         np.testing.assert_array_equal(one, _expected(add)[lane], err_msg=f"lane {lane}")
 
 
+def _summary(source):  # a row computed from a lane's source: what ``of`` does in the engine
+    return jnp.concatenate([source[:2] * 2.0, source[2:].sum(keepdims=True)])
+
+
+@pytest.mark.parametrize("batched", [lane_loop, lane_scatter])
+def test_a_row_computed_where_it_is_written_equals_the_row_written(batched):
+    source = jnp.asarray(RNG.normal(size=(6, 5)), jnp.float32)  # 5 words -> 3 words per lane
+    got = jax.jit(lambda x, i, j, s: batched(x, (i, j), s, False, _summary))(X, ROWS, COLS, source)
+    np.testing.assert_array_equal(got, _at(source))
+    assert not np.array_equal(got, X)
+    one = put_row(X[0], (ROWS[0], COLS[0]), source[0], of=_summary)
+    np.testing.assert_array_equal(one, _at(source)[0])
+
+
+def _at(source):
+    values = jax.vmap(_summary)(source)
+    return jax.vmap(lambda x, i, j, v: x.at[i, j].set(v, mode="drop"))(X, ROWS, COLS, values)
+
+
 def test_shared_operands_are_broadcast_to_the_lanes():
     # a table shared by every lane, per-lane rows: each lane gets its own copy, written
     table = X[0]

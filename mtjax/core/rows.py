@@ -12,6 +12,10 @@ write is batched one of two ways, with the same results:
 - otherwise the one scatter ``vmap`` makes of ``.at[...]`` (a GPU, or a process whose XLA flags
   lack the setting of :func:`mtjax.engine.devices.whole_loops`): there, the lane loop would be
   dispatched kernel by kernel and cost far more than the scatter.
+
+``put_row(x, index, value, of=f)`` writes ``f(value)``: in the lane loop ``f`` is computed for
+each lane inside the loop, where a lane that writes nothing skips it (an episode's ledger
+snapshot, written when the episode ends, about one step in twenty).
 """
 
 from __future__ import annotations
@@ -64,12 +68,18 @@ def _dynamic(x: Array, index: tuple[Array, ...], value: Array, add: bool) -> Arr
     return _write(x, start, inside, value, add)
 
 
-def lane_loop(x: Array, index: tuple[Array, ...], value: Array, add: bool) -> Array:
-    """The batched write as a loop over the leading (lane) axis of every argument.
+def _same(value: Array) -> Array:
+    return value
+
+
+def lane_loop(x: Array, index: tuple[Array, ...], value: Array, add: bool, of=_same) -> Array:
+    """The batched write of ``of(value)`` as a loop over the leading (lane) axis of every
+    argument.
 
     The indices are wrapped, clipped and checked for every lane before the loop (vector work);
     the loop itself only reads each lane's start and writes its row. Done inside the loop, that
-    scalar arithmetic was ~15% of a step of the drift study."""
+    scalar arithmetic was ~15% of a step of the drift study. ``of`` is applied to each lane's
+    ``value`` inside the loop, so a lane that writes nothing need not compute it."""
     start, inside = _in_range(x, 1, index)
     inside = jnp.broadcast_to(inside, x.shape[:1])
 
@@ -77,20 +87,22 @@ def lane_loop(x: Array, index: tuple[Array, ...], value: Array, add: bool) -> Ar
         return jax.lax.dynamic_index_in_dim(a, k, keepdims=False, allow_negative_indices=False)
 
     def lane(k, x):
-        return _write(x, [k] + [at(i, k) for i in start], at(inside, k), at(value, k), add)
+        row = of(at(value, k))
+        return _write(x, [k] + [at(i, k) for i in start], at(inside, k), row, add)
 
     return jax.lax.fori_loop(0, x.shape[0], lane, x)
 
 
-def lane_scatter(x: Array, index: tuple[Array, ...], value: Array, add: bool) -> Array:
+def lane_scatter(x: Array, index: tuple[Array, ...], value: Array, add: bool, of=_same) -> Array:
     """The batched write as the one scatter ``vmap`` makes of ``.at[...]``."""
-    return jax.vmap(functools.partial(_scatter, add=add))(x, index, value)
+    return jax.vmap(functools.partial(_scatter, add=add))(x, index, jax.vmap(of)(value))
 
 
-def _writer(add: bool):
+@functools.cache
+def _writer(add: bool, of=_same):
     @custom_vmap
     def write(x, index, value):
-        return _dynamic(x, index, value, add)
+        return _dynamic(x, index, of(value), add)
 
     @write.def_vmap
     def _batched(axis_size, in_batched, x, index, value):
@@ -100,22 +112,21 @@ def _writer(add: bool):
         x, value = lanes(x, in_batched[0]), lanes(value, in_batched[2])
         index = tuple(map(lanes, index, in_batched[1]))
         batched = lane_loop if whole_loops_active() else lane_scatter
-        return batched(x, index, value, add), True
+        return batched(x, index, value, add, of), True
 
     return write
 
 
-_put, _add = _writer(False), _writer(True)
-
-
-def put_row(x: Array, index: tuple[Array, ...], value: Array) -> Array:
-    """``x.at[index].set(value, mode="drop")``, batched as the module says."""
-    return _put(x, tuple(jnp.asarray(i) for i in index), value)
+def put_row(x: Array, index: tuple[Array, ...], value: Array, of=_same) -> Array:
+    """``x.at[index].set(of(value), mode="drop")``, batched as the module says; ``of`` (a
+    function of one row's ``value``, the same object for every call that should share a
+    program) is computed only where it is written."""
+    return _writer(False, of)(x, tuple(jnp.asarray(i) for i in index), value)
 
 
 def add_row(x: Array, index: tuple[Array, ...], value: Array) -> Array:
     """``x.at[index].add(value, mode="drop")``, batched as the module says."""
-    return _add(x, tuple(jnp.asarray(i) for i in index), value)
+    return _writer(True)(x, tuple(jnp.asarray(i) for i in index), value)
 
 
 @functools.cache

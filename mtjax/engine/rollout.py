@@ -433,7 +433,7 @@ def advance(
     success = e.pos == c.now[GOAL_CELL].astype(jnp.int32)
     slot = jnp.where(active & ended, c.ep, n)  # out of range: dropped
     out = put_row(c.out, (slot,), _episode_record(ret, success, e.t))
-    books = put_row(c.books, (slot,), _snapshot(ledger)) if teachers is not None else c.books
+    books = put_row(c.books, (slot,), ledger, of=_snapshot) if teachers is not None else c.books
     keep = lambda new, old: jnp.where(active, new, old)  # noqa: E731
     zero = lambda x: jnp.where(restart, jnp.zeros_like(x), x)  # noqa: E731
     now, t = jnp.where(restart, following, c.now), zero(keep(e.t, c.t))
