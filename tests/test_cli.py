@@ -458,3 +458,22 @@ def test_the_learning_curves_are_computed_for_the_drawn_configurations_only():
     pd.testing.assert_frame_equal(
         learning_curve(rows), full[keep].reset_index(drop=True), check_exact=True
     )
+
+
+def test_leave_ends_the_process_at_once_with_its_output_flushed():
+    code = "from mtjax.cli.sweep import leave; print('done', end=''); leave(); print('after')"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout == "done"
+
+
+def test_leave_returns_while_another_thread_still_runs():
+    import threading
+
+    release = threading.Event()
+    busy = threading.Thread(target=release.wait)
+    busy.start()
+    try:
+        assert sweep.leave() is None  # returned: the process is still here
+    finally:
+        release.set()
+        busy.join()

@@ -19,9 +19,12 @@ job as failed and runs the others.
 
 from __future__ import annotations
 
+import logging
+import os
 import shlex
 import signal
 import sys
+import threading
 from collections.abc import Sequence
 from concurrent.futures import Executor
 from pathlib import Path
@@ -177,11 +180,32 @@ def main(cfg: DictConfig) -> float | None:
         if hc.mode == RunMode.MULTIRUN:
             raise  # Hydra records the job as failed and goes on with the others
         sys.exit(1 if isinstance(err, StorageError | DirectoryInUse) else 2)
+    if workers is not None:  # idle now, they leave at once; then nothing waits at exit (leave)
+        workers.shutdown(wait=True)
     print(summary_text(study))
     if study.summary.empty:
         return None
     return objective(study.summary, cfg.report.objective, cfg.report.objective_over)
 
 
+def leave() -> None:
+    """Ends the process at once once the command is done, everything it wrote flushed: the
+    interpreter's teardown (freeing the study's frames and arrays object by object, JAX's
+    backend, the figure workers' pool) took 0.7-1.1 s here after a paper run. The figure
+    workers leave by themselves when this process is gone. Returns instead, leaving the exit
+    to Python, while a thread other than this one is still running."""
+    if any(
+        t.is_alive() and not t.daemon
+        for t in threading.enumerate()
+        if t is not threading.current_thread()
+    ):
+        return
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
+
+
 if __name__ == "__main__":
     main()
+    leave()
