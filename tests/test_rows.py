@@ -61,6 +61,25 @@ def _at(source):
     return jax.vmap(lambda x, i, j, v: x.at[i, j].set(v, mode="drop"))(X, ROWS, COLS, values)
 
 
+def _picked(table_and_row):  # a lane's own table row, as the engine copies the next episode's
+    table, row = table_and_row
+    return table[row]
+
+
+@pytest.mark.parametrize("batched", [lane_loop, lane_scatter])
+def test_a_row_computed_from_several_sources_is_written_where_asked(batched):
+    tables = jnp.asarray(RNG.normal(size=(6, 7, 3)), jnp.float32)  # a table of 7 rows per lane
+    picks = jnp.asarray([0, 6, 3, 2, 5, 1])
+    got = jax.jit(lambda x, i, j, tb, r: batched(x, (i, j), (tb, r), False, _picked))(
+        X, ROWS, COLS, tables, picks
+    )
+    values = jax.vmap(lambda tb, r: tb[r])(tables, picks)
+    want = jax.vmap(lambda x, i, j, v: x.at[i, j].set(v, mode="drop"))(X, ROWS, COLS, values)
+    np.testing.assert_array_equal(got, want)
+    vmapped = jax.vmap(lambda x, i, j, tb, r: put_row(x, (i, j), (tb, r), of=_picked))
+    np.testing.assert_array_equal(vmapped(X, ROWS, COLS, tables, picks), want)
+
+
 def test_shared_operands_are_broadcast_to_the_lanes():
     # a table shared by every lane, per-lane rows: each lane gets its own copy, written
     table = X[0]

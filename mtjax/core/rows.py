@@ -13,9 +13,10 @@ write is batched one of two ways, with the same results:
   lack the setting of :func:`mtjax.engine.devices.whole_loops`): there, the lane loop would be
   dispatched kernel by kernel and cost far more than the scatter.
 
-``put_row(x, index, value, of=f)`` writes ``f(value)``: in the lane loop ``f`` is computed for
-each lane inside the loop, where a lane that writes nothing skips it (an episode's ledger
-snapshot, written when the episode ends, about one step in twenty).
+``put_row(x, index, value, of=f)`` writes ``f(value)`` (``value`` may be a tuple of arrays):
+in the lane loop ``f`` is computed for each lane inside the loop, where a lane that writes
+nothing skips it. The engine writes so what only an episode's end needs, about one step in
+twenty: the ledger's snapshot, and the next episode's row of the episode table.
 """
 
 from __future__ import annotations
@@ -87,7 +88,7 @@ def lane_loop(x: Array, index: tuple[Array, ...], value: Array, add: bool, of=_s
         return jax.lax.dynamic_index_in_dim(a, k, keepdims=False, allow_negative_indices=False)
 
     def lane(k, x):
-        row = of(at(value, k))
+        row = of(jax.tree.map(lambda a: at(a, k), value))
         return _write(x, [k] + [at(i, k) for i in start], at(inside, k), row, add)
 
     return jax.lax.fori_loop(0, x.shape[0], lane, x)
@@ -109,7 +110,7 @@ def _writer(add: bool, of=_same):
         def lanes(a, batched):
             return a if batched else jnp.broadcast_to(a, (axis_size, *a.shape))
 
-        x, value = lanes(x, in_batched[0]), lanes(value, in_batched[2])
+        x, value = lanes(x, in_batched[0]), jax.tree.map(lanes, value, in_batched[2])
         index = tuple(map(lanes, index, in_batched[1]))
         batched = lane_loop if whole_loops_active() else lane_scatter
         return batched(x, index, value, add, of), True

@@ -410,8 +410,9 @@ def advance(
     no_bootstrap = e.terminated | (e.truncated & ~agent.bootstrap_timeout)
     ended = e.terminated | e.truncated
     restart = active & ended
-    following = table[jnp.minimum(c.ep + 1, n - 1)]
-    pos = jnp.where(restart, following[START].astype(jnp.int32), jnp.where(active, e.pos, c.pos))
+    following = jnp.minimum(c.ep + 1, n - 1)  # the table's row of the next episode
+    start = table[following, START].astype(jnp.int32)
+    pos = jnp.where(restart, start, jnp.where(active, e.pos, c.pos))
     # One lookup serves the bootstrap (Q[s'] when the episode goes on) and the next step's row
     # (Q[s'], or Q[start] of the next episode); only a bootstrapped time-out needs a second.
     row = c.q[pos]
@@ -436,7 +437,9 @@ def advance(
     books = put_row(c.books, (slot,), ledger, of=_snapshot) if teachers is not None else c.books
     keep = lambda new, old: jnp.where(active, new, old)  # noqa: E731
     zero = lambda x: jnp.where(restart, jnp.zeros_like(x), x)  # noqa: E731
-    now, t = jnp.where(restart, following, c.now), zero(keep(e.t, c.t))
+    # the next episode's row replaces this one's only where an episode ends: copied there alone
+    now = put_row(c.now[None], (jnp.where(restart, 0, 1),), (table, following), of=_row_of)[0]
+    t = zero(keep(e.t, c.t))
     u = lane_uniforms(now, t, params, teachers is not None) if draw_uniforms else c.u
     z = _goal_offset_at(now, t, params, goal_noise)
     return Play(
@@ -507,6 +510,14 @@ def fence(x: Array, one: Array) -> Array:
     one device: 16.7-17.2 -> 17.7-18.6 M steps/s against ``lax.div`` on int32).
     """
     return (x.astype(jnp.float32) / one.astype(jnp.float32)).astype(x.dtype)
+
+
+def _row_of(table_and_row: tuple[Array, Array]) -> Array:
+    """Row ``row`` of ``table``: what :func:`advance` copies into the carry when an episode
+    ends (through ``put_row``, so that only the lanes whose episode ended copy it: gathering
+    every lane's next row at every step was ~6% of the step loop's samples)."""
+    table, row = table_and_row
+    return jax.lax.dynamic_index_in_dim(table, row, keepdims=False, allow_negative_indices=False)
 
 
 def _snapshot(ledger: Array) -> Array:
