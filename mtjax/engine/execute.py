@@ -92,7 +92,7 @@ def play_lanes(state, tables, *, params, teachers, lookup, goal_noise: bool, per
         out_axes=axes,
     )
     init = jax.vmap(functools.partial(play_init, goal_noise=goal_noise), in_axes=(0, 0, 0, t_axis))
-    with_teachers = teachers is not None
+    with_teachers = teachers is not None  # the plan reads static fields of params only
     draw = lambda c: c._replace(u=lane_uniforms(c.now, c.t, params, with_teachers))  # noqa: E731
     start = draw(init(state, tables, params, teachers))
     carry = jax.lax.while_loop(
