@@ -1,0 +1,180 @@
+"""The program store: keyed by what sets a program, loaded without tracing, same results.
+
+The suite's own runs go through the store (conftest sets a compile cache directory), so every
+engine test also checks that stored programs compute what the reference does; these tests check
+the store itself: its key, what it refuses to key, loading, damaged files and pruning.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import mtjax
+from mtjax.core.selection import argmax_rule, builtin_rule
+from mtjax.core.types import replace
+from mtjax.engine import programs, training
+from mtjax.engine.programs import Foreign, Stored, describe, program_key
+
+
+@pytest.fixture
+def store(tmp_path):
+    """JAX's cache directory (and so the store's) moved to ``tmp_path`` for one test."""
+    before = jax.config.values["jax_compilation_cache_dir"]
+    jax.config.update("jax_compilation_cache_dir", str(tmp_path))
+    try:
+        yield tmp_path / programs.SUBDIR / programs.source_digest()[: programs.DIGEST_CHARS]
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)
+
+
+def _values_a(params, scores):
+    return scores.total
+
+
+def _values_b(params, scores):
+    return -scores.total
+
+
+def _train_args(episodes: int = 5):
+    base = mtjax.drift_run()
+    profiles = mtjax.drift_specialists()
+    return (jax.random.key(3), profiles, base), {"episodes": episodes}
+
+
+def _fresh() -> Stored:
+    """The teacher training's store as a fresh process sees it: nothing loaded yet."""
+    return Stored(
+        training._train_shared.fn, functools.partial(jax.jit, static_argnames=("episodes",))
+    )
+
+
+def _refuse(*args, **kwargs):
+    raise AssertionError("compiled although the program is stored")
+
+
+def _same(a, b) -> None:
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_describe_names_own_functions_and_closures_by_what_they_hold():
+    cumulative = describe(builtin_rule("cumulative"))
+    assert "mtjax.core.selection.argmax_rule.<locals>.select" in cumulative
+    assert cumulative == describe(builtin_rule("cumulative"))
+    assert cumulative != describe(builtin_rule("mean"))
+    assert cumulative != describe(builtin_rule("cumulative", random_ties=True))
+    # a closure of mtjax's over a function that is not mtjax's is not keyable
+    with pytest.raises(Foreign):
+        describe(argmax_rule("mine", _values_a))
+    assert describe(functools.partial(builtin_rule, "mean")).startswith("partial(")
+    assert describe((1, 2.5, "x", None, np.float32(0.5))) != describe((1, 2.5, "x", None, 0.5))
+
+
+@pytest.mark.parametrize(
+    "foreign",
+    [
+        lambda x: x,
+        _values_a,
+        functools.partial(_values_b, None),
+        object(),
+        np.zeros(3),
+    ],
+    ids=["lambda", "test_function", "partial_of_foreign", "object", "array"],
+)
+def test_describe_refuses_what_it_cannot_vouch_for(foreign):
+    with pytest.raises(Foreign):
+        describe(foreign)
+    with pytest.raises(Foreign):
+        describe({"rule": (1, foreign)})
+
+
+def test_describe_refuses_data_that_holds_itself():
+    loop: list = []
+    loop.append(loop)
+    with pytest.raises(Foreign):
+        describe(loop)
+
+
+def test_the_key_changes_with_whatever_sets_the_program():
+    (key, profiles, base), static = _train_args()
+    fn = training._train_shared.fn
+    want = program_key(fn, (key, profiles, base), static)
+    assert program_key(fn, (jax.random.key(4), profiles, base), static) == want  # a value
+    changed = {
+        "static": program_key(fn, (key, profiles, base), {"episodes": 6}),
+        "static rule": program_key(fn, (key, profiles, replace(base, n_episodes=7)), static),
+        "shape": program_key(fn, (key, profiles, replace(base, goals=base.goals[:1])), static),
+        "dtype": program_key(
+            fn, (key, profiles, replace(base, goals=base.goals.astype(jnp.float32))), static
+        ),
+        "function": program_key(training.train_per_run, (key, profiles, base), static),
+    }
+    assert len({want, *changed.values()}) == len(changed) + 1, changed
+
+
+def test_a_rule_from_outside_the_package_is_not_keyed_nor_stored(store):
+    (key, profiles, base), static = _train_args()
+    mine = mtjax.Selection(_values_a, name="mine")
+    params = replace(base, selection=replace(base.selection, rule=mine))
+    with pytest.raises(Foreign):
+        program_key(training._train_shared.fn, (key, profiles, params), static)
+    assert _fresh().program((key, profiles, params), static) is None
+    assert not store.exists() or not any(store.iterdir())
+
+
+def test_a_program_is_saved_then_loaded_without_compiling_and_computes_the_same(store):
+    args, static = _train_args()
+    want = training._train_shared.jitted(*args, **static)  # plain jit
+    _same(_fresh()(*args, **static), want)
+    saved = list(store.glob("*.bin"))
+    assert len(saved) == 1
+    again = _fresh()
+    again._compile_and_save = _refuse
+    before = again.cache_size()
+    _same(again(*args, **static), want)
+    assert again.cache_size() == before + 1
+    _same(again(*args, **static), want)
+    assert again.cache_size() == before + 1  # loaded once per process
+
+
+def test_a_damaged_file_is_compiled_again_and_replaced(store):
+    args, static = _train_args()
+    _fresh()(*args, **static)
+    (path,) = store.glob("*.bin")
+    path.write_bytes(b"not a program")
+    again = _fresh()
+    _same(again(*args, **static), training._train_shared.jitted(*args, **static))
+    assert path.read_bytes() != b"not a program"
+    replaced = _fresh()
+    replaced._compile_and_save = _refuse
+    _same(replaced(*args, **static), training._train_shared.jitted(*args, **static))
+
+
+def test_without_a_compile_cache_nothing_is_stored(store, tmp_path):
+    jax.config.update("jax_compilation_cache_dir", None)
+    assert programs.store_dir() is None
+    args, static = _train_args()
+    stored = _fresh()
+    assert stored.program(args, static) is None
+    _same(stored(*args, **static), training._train_shared.jitted(*args, **static))
+    assert not (tmp_path / programs.SUBDIR).exists()
+
+
+def test_only_the_most_recently_used_code_versions_are_kept(tmp_path):
+    root = tmp_path / programs.SUBDIR
+    old = []
+    for age in range(programs.KEEP + 2):
+        d = root / f"old{age}"
+        d.mkdir(parents=True)
+        (d / "x.bin").write_bytes(b"x")
+        os.utime(d, (1e9 - age, 1e9 - age))  # old0 the most recent of them
+        old.append(d)
+    programs._mark_used.__wrapped__(root / "current")
+    kept = sorted(p.name for p in root.iterdir())
+    assert kept == sorted(["current", *[d.name for d in old[: programs.KEEP - 1]]])
