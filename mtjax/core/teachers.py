@@ -10,6 +10,7 @@ The presets here are the library's teacher tables; the command line's are
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 from mtjax.core.env import STANDARD_PROFILE, RewardProfile
 from mtjax.core.errors import ConfigError
@@ -74,12 +75,12 @@ def teacher_profiles(
             raise ConfigError(f"teachers.{key}", len(values), f"{n} entries, one per goal")
     if names and len(names) != n:
         raise ConfigError("teachers.names", len(names), f"{n} entries, one per goal")
-    rewards = jnp.asarray(rewards, jnp.float32).reshape(n, 3)
+    rewards = np.asarray(rewards, np.float32).reshape(n, 3)  # cut on the host: no programs
     return TeacherProfiles(
-        goal=jnp.asarray(goals, jnp.int32).reshape(n, 2),
-        start=jnp.asarray(starts, jnp.int32).reshape(n, 2),
-        reward=RewardProfile(goal=rewards[:, 0], step=rewards[:, 1], timeout=rewards[:, 2]),
-        eps_start=jnp.asarray(eps_start, jnp.float32).reshape(n),
+        goal=jnp.asarray(np.asarray(goals, np.int32).reshape(n, 2)),
+        start=jnp.asarray(np.asarray(starts, np.int32).reshape(n, 2)),
+        reward=RewardProfile(*(jnp.asarray(rewards[:, i]) for i in range(3))),
+        eps_start=jnp.asarray(np.asarray(eps_start, np.float32).reshape(n)),
         random_start=random_start,
         names=tuple(names) or tuple(f"T{i}" for i in range(n)),
     )

@@ -8,6 +8,7 @@ compose into :func:`drift_run` and :func:`bias_run` field by field.
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 from mtjax.core.advice import AdviceParams, advice_params
 from mtjax.core.env import STANDARD_PROFILE, EnvParams, reward_profile
@@ -49,9 +50,9 @@ def run_params(
     Returns:
       The run params.
     """
-    goals = jnp.asarray(goals, jnp.int32).reshape(-1, 2)
+    goals = np.asarray(goals, np.int32).reshape(-1, 2)  # cut on the host: no program
     env = EnvParams(
-        goal=goals[0],
+        goal=jnp.asarray(goals[0]),
         start=jnp.asarray(start, jnp.int32),
         reward=reward_profile(*reward),
         height=height,
@@ -64,7 +65,7 @@ def run_params(
         agent=agent if agent is not None else agent_params(),
         advice=advice if advice is not None else advice_params(),
         selection=selection if selection is not None else selection_params("goal"),
-        goals=goals,
+        goals=jnp.asarray(goals),
         drift_interval=jnp.asarray(drift_interval, jnp.int32),
         n_episodes=n_episodes,
     )

@@ -154,14 +154,15 @@ def check_teachers(profiles: TeacherProfiles, height: int, width: int) -> None:
             raise ConfigError(
                 f"teachers.{name}", np.shape(value)[0], f"{n} values, one per teacher"
             )
+    host = {name: np.asarray(value) for name, value in fields.items()}  # no program per index
+    goal = np.asarray(profiles.goal)
     for i in range(n):
-        check_cell(f"teachers[{i}].goal", profiles.goal[i], height, width)
+        check_cell(f"teachers[{i}].goal", goal[i], height, width)
         if not profiles.random_start:
-            check_cell(f"teachers[{i}].start", profiles.start[i], height, width)
-        PROBABILITY.check(f"teachers[{i}].eps_start", float(profiles.eps_start[i]))
+            check_cell(f"teachers[{i}].start", host["start"][i], height, width)
+        PROBABILITY.check(f"teachers[{i}].eps_start", float(host["eps_start"][i]))
         for part in ("goal", "step", "timeout"):
-            value = float(getattr(profiles.reward, part)[i])
-            FINITE.check(f"teachers[{i}].reward.{part}", value)
+            FINITE.check(f"teachers[{i}].reward.{part}", float(host[f"reward.{part}"][i]))
 
 
 def check_counts(**counts: int | None) -> None:
