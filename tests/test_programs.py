@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import mtjax
+from mtjax.cli.config import build_experiments  # a layer the digest does not cover
 from mtjax.core.selection import argmax_rule, builtin_rule
 from mtjax.core.types import replace
 from mtjax.engine import programs, training
@@ -84,8 +85,9 @@ def test_describe_names_own_functions_and_closures_by_what_they_hold():
         functools.partial(_values_b, None),
         object(),
         np.zeros(3),
+        build_experiments,
     ],
-    ids=["lambda", "test_function", "partial_of_foreign", "object", "array"],
+    ids=["lambda", "test_function", "partial_of_foreign", "object", "array", "cli_function"],
 )
 def test_describe_refuses_what_it_cannot_vouch_for(foreign):
     with pytest.raises(Foreign):

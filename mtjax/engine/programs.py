@@ -18,10 +18,10 @@ cache serialise into files that fail to run ("Function ... not found"). So the s
 its own copy of the function, under a name of its own in each process (JAX's cache never holds
 it), and stores nothing should even that come from JAX's cache.
 
-A program whose static data holds anything but plain data and mtjax's own functions and types (a
-selection, advice or credit rule plugged in from outside the package, a lambda) is not stored:
-such a rule's code may change without a change of name, and the digest covers only mtjax. Those
-programs go through ``jax.jit`` as before. So does every program when the store cannot be read
+A program whose static data holds anything but plain data and the functions and types of the
+layers the digest covers (a selection, advice or credit rule plugged in from elsewhere, a lambda)
+is not stored: such a rule's code may change without a change of name. Those programs go through
+``jax.jit`` as before. So does every program when the store cannot be read
 or written, or its compile fails; a file that does not load is compiled again and replaced.
 """
 
@@ -114,7 +114,7 @@ def source_digest() -> str:
 
 @functools.cache
 def _machine() -> str:
-    """What the compiled code depends on beyond JAX: versions, the CPU's features, XLA_FLAGS."""
+    """What the compiled code depends on beyond the program: versions and the CPU's features."""
     flags = ""
     try:
         with open("/proc/cpuinfo") as f:
@@ -138,8 +138,9 @@ def describe(x: Any, depth: int = 0) -> str:
     """A canonical text of static data; raises :class:`Foreign` for what it cannot vouch for.
 
     Plain data (None, numbers, strings, NumPy scalars); tuples, lists and dicts of it; enums and
-    named tuples of mtjax's types; mtjax's own functions and types, a closure by the values it
-    closed over and a ``functools.partial`` by its arguments (their code is in the digest).
+    named tuples of the types of ``mtjax.core`` and ``mtjax.engine``; their functions and types,
+    a closure by the values it closed over and a ``functools.partial`` by its arguments (their
+    code is in the digest).
     """
     if depth > _DEPTH:
         raise Foreign("nested too deep")
@@ -168,12 +169,14 @@ def describe(x: Any, depth: int = 0) -> str:
 
 
 def _named(obj: Any, local: bool = False) -> str:
-    """``module.qualname`` of a function or type of an mtjax module (or a builtin type); a
-    function defined inside another only with ``local`` (its closure is described apart); a
-    lambda or anything else is :class:`Foreign`."""
+    """``module.qualname`` of a function or type of a module the digest covers (:data:`TRACED`),
+    or of a builtin type; a function defined inside another only with ``local`` (its closure is
+    described apart); a lambda or anything else is :class:`Foreign`."""
     module = getattr(obj, "__module__", None) or ""
     name = getattr(obj, "__qualname__", None) or ""
-    own = module == "mtjax" or module.startswith("mtjax.")
+    own = any(
+        module == f"mtjax.{layer}" or module.startswith(f"mtjax.{layer}.") for layer in TRACED
+    )
     inner = "<locals>" in name and local
     if not name or "<lambda>" in name or ("<" in name and not inner):
         raise Foreign(repr(obj))
