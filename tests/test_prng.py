@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from mtjax.engine import prng
+from mtjax.engine.execute import experiment_keys
 
 SHAPE = (13, 7)
 
@@ -70,3 +71,13 @@ def test_the_host_hash_is_numpy_and_equals_the_traced_one(key):
     assert all(type(h) is np.ndarray and h.dtype == np.uint32 for h in host)  # no program
     for h, t in zip(host, traced, strict=True):
         np.testing.assert_array_equal(h, np.asarray(t))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 7, 12345, 2**31 - 1, 2**31, 2**40])
+def test_experiment_keys_are_jax_randoms_split_of_the_seed(seed):
+    """Hashed on the host below 2**31, by jax.random above: the same keys either way."""
+    want = jax.random.split(jax.random.key(seed))
+    got = experiment_keys(seed)
+    for a, b in zip(got, want, strict=True):
+        assert jax.random.key_impl(a) == jax.random.key_impl(b)
+        np.testing.assert_array_equal(jax.random.key_data(a), jax.random.key_data(b))

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from mtjax.analysis.info import ExperimentInfo
@@ -237,7 +238,7 @@ class ExperimentSpec:
             self.name,
             self.constants["drift_interval"],
             teachers=t.names,
-            rewards={k: [round(float(x), 6) for x in v] for k, v in values.items()},
+            rewards={k: [round(float(x), 6) for x in np.asarray(v)] for k, v in values.items()},
             scored=self.base.selection.rule.reads_scores,
         )
 

@@ -19,6 +19,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mtjax.core.teachers import Teachers
 from mtjax.core.types import PRNGKey, replace
+from mtjax.engine.prng import host_threefry2x32
 from mtjax.engine.programs import stored
 from mtjax.engine.rollout import (
     EpisodeMetrics,
@@ -56,7 +57,20 @@ def run_mesh(devices=None) -> Mesh:
 
 
 def experiment_keys(seed: int) -> tuple[PRNGKey, PRNGKey]:
-    """``(runs_root, teachers_root)``: independent roots of run keys and shared teachers."""
+    """``(runs_root, teachers_root)``: independent roots of run keys and shared teachers,
+    ``jax.random.split(jax.random.key(seed))``.
+
+    With JAX's default threefry keys (partitionable) and a seed in ``[0, 2**31)``, both are
+    hashed on the host (:func:`mtjax.engine.prng.host_threefry2x32`), the same words: JAX's own
+    seeding and split compile four small programs, ~0.2 s of a study's start.
+    """
+    threefry = jax.config.values.get("jax_default_prng_impl") == "threefry2x32"
+    partitionable = jax.config.values.get("jax_threefry_partitionable")
+    if threefry and partitionable and isinstance(seed, int | np.integer) and 0 <= seed < 2**31:
+        words = np.array([0, seed], np.uint32)  # jax.random.key(seed)'s words
+        halves = [host_threefry2x32(words, np.uint32(0), np.uint32(i)) for i in (0, 1)]
+        runs_root, teachers_root = (jax.random.wrap_key_data(np.stack(h)) for h in halves)
+        return runs_root, teachers_root
     runs_root, teachers_root = jax.random.split(jax.random.key(seed))
     return runs_root, teachers_root
 
@@ -239,7 +253,7 @@ def _advance(
     return local(state, tables, params, teachers, lookup)
 
 
-@functools.partial(jax.jit, static_argnames=("n_teachers",))
+@stored(jax.jit, static_argnames=("n_teachers",))  # ~0.05 s to compile per experiment
 def _init(params: RunParams, n_teachers: int) -> RunState:
     return jax.vmap(lambda p: init_state(p, n_teachers))(params)
 
@@ -477,7 +491,7 @@ class _Lanes(NamedTuple):
     runs: NamedSharding | None
 
     def initial_state(self) -> RunState:
-        state = _init(self.host_params, self.n_teachers)
+        state = _init(self.host_params, n_teachers=self.n_teachers)
         return state if self.mesh is None else _host_shard(state, self.runs)
 
     def advance(self, state: RunState, first: int, n: int, stretch: int, ready: bool = False):

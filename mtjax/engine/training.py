@@ -6,6 +6,7 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from mtjax.core.advice import advice_params
 from mtjax.core.selection import selection_params
@@ -62,9 +63,8 @@ def train_shared(key: PRNGKey, profiles: TeacherProfiles, base: RunParams, episo
     before the call: experiments that differ only there (a sweep over selection rules or advice
     strategies, in one process) share one traced and compiled program.
     """
-    alone = replace(
-        base, advice=advice_params(), selection=selection_params(), goals=base.goals[:1]
-    )
+    first = jnp.asarray(np.asarray(base.goals)[:1])  # cut on the host: no program
+    alone = replace(base, advice=advice_params(), selection=selection_params(), goals=first)
     return _train_shared(key, replace(profiles, names=()), alone, episodes=episodes)
 
 
