@@ -180,3 +180,24 @@ def test_only_the_most_recently_used_code_versions_are_kept(tmp_path):
     programs._mark_used.__wrapped__(root / "current")
     kept = sorted(p.name for p in root.iterdir())
     assert kept == sorted(["current", *[d.name for d in old[: programs.KEEP - 1]]])
+
+
+def test_a_loaded_program_that_fails_to_launch_is_removed_and_the_jit_runs(store, monkeypatch):
+    args, static = _train_args()
+    _fresh()(*args, **static)
+    (path,) = store.glob("*.bin")
+    loads = []
+
+    def broken(*a):
+        raise jax.errors.JaxRuntimeError("NOT_FOUND: Function wrapped_broadcast not found")
+
+    def load(where, in_tree):
+        loads.append(where)
+        return broken
+
+    monkeypatch.setattr(programs, "_load", load)
+    again = _fresh()
+    _same(again(*args, **static), training._train_shared.jitted(*args, **static))
+    assert not path.exists()
+    _same(again(*args, **static), training._train_shared.jitted(*args, **static))
+    assert len(loads) == 1  # refused for the rest of the process, not loaded again

@@ -104,6 +104,6 @@ def _compiled_step_loop() -> str:
     params = jax.tree.map(lambda x: jnp.broadcast_to(x, (2, *jnp.shape(x))), base)
     teachers = train_shared(jax.random.key(0), mtjax.bias_profiles(), base, 5)
     keys = jax.random.split(jax.random.key(1), 2)
-    state = _init(params, n_teachers=5)
+    state = _init(params, 5)
     lowered = _advance.lower(keys, state, jnp.int32(0), params, teachers, n=4, per_run=False)
     return lowered.compile().as_text()

@@ -253,7 +253,7 @@ def _advance(
     return local(state, tables, params, teachers, lookup)
 
 
-@stored(jax.jit, static_argnames=("n_teachers",))  # ~0.05 s to compile per experiment
+@functools.partial(jax.jit, static_argnames=("n_teachers",))
 def _init(params: RunParams, n_teachers: int) -> RunState:
     return jax.vmap(lambda p: init_state(p, n_teachers))(params)
 
@@ -491,7 +491,7 @@ class _Lanes(NamedTuple):
     runs: NamedSharding | None
 
     def initial_state(self) -> RunState:
-        state = _init(self.host_params, n_teachers=self.n_teachers)
+        state = _init(self.host_params, self.n_teachers)
         return state if self.mesh is None else _host_shard(state, self.runs)
 
     def advance(self, state: RunState, first: int, n: int, stretch: int, ready: bool = False):

@@ -249,6 +249,7 @@ class Stored:
         self._jit = jit
         self._fresh: Callable | None = None  # the store's own copy (see the module's doc)
         self._loaded: dict[str, Callable] = {}
+        self._refused: set[str] = set()  # keys whose loaded program failed to launch
         self._lock = threading.Lock()
         self._locks: dict[str, threading.Lock] = {}
         self.__wrapped__ = fn
@@ -263,8 +264,23 @@ class Stored:
         return len(self._loaded) + self.jitted._cache_size()
 
     def __call__(self, *args, **static):
-        program = self.program(args, static)
-        return self.jitted(*args, **static) if program is None else program(*args)
+        entry = self._entry(args, static)
+        if entry is None:
+            return self.jitted(*args, **static)
+        key, path, program = entry
+        try:
+            return program(*args)
+        except jax.errors.JaxRuntimeError as err:
+            if "not found" not in str(err):
+                raise
+        # A loaded program that fails to launch ("Function ... not found": a file written from
+        # an executable that XLA had not compiled whole in that process): nothing ran, so the
+        # jitted function runs instead, and the file is removed for good.
+        log.warning("%s: a stored program did not run; removed, compiled again", path)
+        with self._lock:
+            self._refused.add(key)
+        path.unlink(missing_ok=True)
+        return self.jitted(*args, **static)
 
     def compile(self, *args, **static) -> None:
         """Readies the program of these arguments without running it."""
@@ -274,6 +290,11 @@ class Stored:
     def program(self, args: tuple, static: dict) -> Callable | None:
         """The stored program of ``fn(*args, **static)``, loaded or compiled (and saved); None
         where it is not stored."""
+        entry = self._entry(args, static)
+        return None if entry is None else entry[2]
+
+    def _entry(self, args: tuple, static: dict) -> tuple[str, Path, Callable] | None:
+        """``(key, file, program)`` of these arguments, or None where they are not stored."""
         root = store_dir()
         if root is None:
             return None
@@ -283,16 +304,18 @@ class Stored:
             log.debug("%s: not stored (%s)", self.__name__, err)
             return None
         with self._lock:  # one lock per key: two threads never compile one program twice
+            if key in self._refused:
+                return None
             lock = self._locks.setdefault(key, threading.Lock())
+        path = root / f"{key}.bin"
         with lock:
             if key not in self._loaded:
-                path = root / f"{key}.bin"
                 in_tree = jax.tree.structure((tuple(args), {}))
                 program = _load(path, in_tree) or self._compile_and_save(path, args, static)
                 if program is None:
                     return None
                 self._loaded[key] = program
-        return self._loaded[key]
+        return key, path, self._loaded[key]
 
     def _compile_and_save(self, path: Path, args: tuple, static: dict):
         """The store's fresh compile of these arguments, saved in ``path``; None if it fails."""
