@@ -79,7 +79,11 @@ def teacher_profiles(
     return TeacherProfiles(
         goal=jnp.asarray(np.asarray(goals, np.int32).reshape(n, 2)),
         start=jnp.asarray(np.asarray(starts, np.int32).reshape(n, 2)),
-        reward=RewardProfile(*(jnp.asarray(rewards[:, i]) for i in range(3))),
+        reward=RewardProfile(
+            goal=jnp.asarray(rewards[:, 0]),
+            step=jnp.asarray(rewards[:, 1]),
+            timeout=jnp.asarray(rewards[:, 2]),
+        ),
         eps_start=jnp.asarray(np.asarray(eps_start, np.float32).reshape(n)),
         random_start=random_start,
         names=tuple(names) or tuple(f"T{i}" for i in range(n)),

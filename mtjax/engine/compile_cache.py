@@ -3,9 +3,7 @@
 A study's programs take seconds to compile and are the same from one invocation to the next
 (the grid's values are traced, not baked in), so JAX's own disk cache lets a rerun, another seed,
 another ``advice.rho`` list of the same length or another job of a multirun load them instead.
-The cache holds compiled code only; results are the same with or without it. Inside it,
-:mod:`mtjax.engine.programs` keeps the step loops and teacher training whole, so that a rerun
-neither traces nor lowers them.
+The cache holds compiled code only; results are the same with or without it.
 """
 
 from __future__ import annotations
