@@ -239,7 +239,7 @@ def test_shared_teachers_ignore_advice_and_selection_and_compile_once():
     key = jax.random.key(5)
     want = jax.jit(training.train_teachers, static_argnames=("episodes",))(key, profiles, base, 20)
     first = train_shared(key, profiles, base, 20)
-    compiled = training._train_shared._cache_size()
+    compiled = training._train_shared.cache_size()
     other = replace(
         base,
         selection=SP(rule="ucb"),
@@ -247,7 +247,7 @@ def test_shared_teachers_ignore_advice_and_selection_and_compile_once():
         goals=base.goals[:2],
     )
     second = train_shared(key, replace(profiles, names=tuple("abcde")), other, 20)
-    assert training._train_shared._cache_size() == compiled
+    assert training._train_shared.cache_size() == compiled
     for got in (first, second):
         for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
             np.testing.assert_array_equal(a, b)

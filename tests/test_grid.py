@@ -80,8 +80,8 @@ def chunked_grid():
         )
         jax.jit(lambda x: x + 1)(1.0)  # a compile that the log must show
     assert any(m.startswith("Compiling jit(<lambda>)") for m in messages)
-    traces = sum(m.startswith("Finished tracing _advance") for m in messages)
-    compiles = sum(m.startswith("Compiling jit(_advance)") for m in messages)
+    traces = sum(m.startswith("Finished tracing _advance for") for m in messages)
+    compiles = sum(m.startswith("Finished XLA compilation of jit(_advance") for m in messages)
     return result, seen, traces, compiles
 
 

@@ -20,6 +20,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from mtjax.core.teachers import Teachers
 from mtjax.core.types import PRNGKey, replace
 from mtjax.engine.prng import host_threefry2x32
+from mtjax.engine.programs import stored
 from mtjax.engine.rollout import (
     EpisodeMetrics,
     Play,
@@ -207,10 +208,11 @@ def tuned_jit(fn=None, **jit_kwargs):
         return plain(*args, **kwargs)
 
     call.lower = lambda *a, **k: (tuned if state["tuned"] else plain).lower(*a, **k)
+    call._cache_size = lambda: tuned._cache_size() + plain._cache_size()
     return call
 
 
-@tuned_jit(static_argnames=("n", "per_run", "goal_noise", "group", "mesh", "stretch"))
+@stored(tuned_jit, static_argnames=("n", "per_run", "goal_noise", "group", "mesh", "stretch"))
 def _advance(
     keys,
     state,
@@ -445,7 +447,7 @@ def compile_block(
     lanes = _lanes(keys, params, teachers, per_run_teachers, mesh, group)
     state = lanes.initial_state()
     for take in dict.fromkeys(take for _, take in _chunks(0, params.n_episodes, chunk)):
-        lanes.advance(state, 0, take, stretch, lower=True).compile()
+        lanes.advance(state, 0, take, stretch, ready=True)
 
 
 def compile_first_block(
@@ -492,9 +494,10 @@ class _Lanes(NamedTuple):
         state = _init(self.host_params, self.n_teachers)
         return state if self.mesh is None else _host_shard(state, self.runs)
 
-    def advance(self, state: RunState, first: int, n: int, stretch: int, lower: bool = False):
-        """The chunk of ``n`` episodes from ``first`` (:func:`_advance`), or its lowering."""
-        call = _advance.lower if lower else _advance
+    def advance(self, state: RunState, first: int, n: int, stretch: int, ready: bool = False):
+        """The chunk of ``n`` episodes from ``first`` (:func:`_advance`, its program kept by
+        :mod:`mtjax.engine.programs`); with ``ready``, its program made ready, not run."""
+        call = _advance.compile if ready else _advance
         return call(
             self.keys,
             state,
@@ -533,8 +536,11 @@ def _lanes(keys, params, teachers, per_run_teachers: bool, mesh, group) -> _Lane
     if mesh is not None:
         runs = NamedSharding(mesh, PartitionSpec("runs"))
         keys_p, params_p = _host_shard((keys_p, params_p), runs)
-        if per_run_teachers:
-            teachers_p = _host_shard(teachers_p, runs)
+        # per-run teachers split with their runs; shared ones on every device, placed once
+        # for the block rather than moved at each call (a stored program's outputs are
+        # committed to its device: mtjax.engine.programs)
+        everywhere = NamedSharding(mesh, PartitionSpec())
+        teachers_p = _host_shard(teachers_p, runs if per_run_teachers else everywhere)
     return _Lanes(
         lay,
         keys_p,

@@ -12,6 +12,7 @@ from mtjax.core.advice import advice_params
 from mtjax.core.selection import selection_params
 from mtjax.core.teachers import TeacherProfiles, Teachers
 from mtjax.core.types import PRNGKey, replace
+from mtjax.engine.programs import stored
 from mtjax.engine.rollout import RunParams, run
 
 PER_RUN_TEACHER_TAG = 0xFFFFFFFF  # folded into a run key for its own teachers; no episode has it
@@ -64,10 +65,10 @@ def train_shared(key: PRNGKey, profiles: TeacherProfiles, base: RunParams, episo
     """
     first = jnp.asarray(np.asarray(base.goals)[:1])  # cut on the host: no program
     alone = replace(base, advice=advice_params(), selection=selection_params(), goals=first)
-    return _train_shared(key, replace(profiles, names=()), alone, episodes)
+    return _train_shared(key, replace(profiles, names=()), alone, episodes=episodes)
 
 
-@functools.partial(jax.jit, static_argnames=("episodes",))
+@stored(jax.jit, static_argnames=("episodes",))  # a warm run reads it back untraced (programs)
 def _train_shared(key: PRNGKey, profiles: TeacherProfiles, base: RunParams, episodes: int):
     return train_teachers(key, profiles, base, episodes)
 
