@@ -36,7 +36,8 @@ from mtjax.cli.config import ExperimentSpec
 from mtjax.cli.drawing import Drawing
 from mtjax.engine import io
 from mtjax.engine.execute import experiment_keys
-from mtjax.engine.study import Shard, compile_ahead, run_grid, run_shard
+from mtjax.engine.results import GridResult
+from mtjax.engine.study import Shard, ShardResult, compile_ahead, run_grid, run_shard
 from mtjax.engine.training import train_shared
 from mtjax.engine.validate import ConfigError, check_finite
 
@@ -123,12 +124,21 @@ def compile_experiment(spec: ExperimentSpec) -> None:
 def run_experiment(spec: ExperimentSpec, outdir: Path) -> tuple[pd.DataFrame, dict]:
     """Trains the teachers, runs every configuration × seed, returns the episodes frame.
 
+    :func:`run_grid_of` and the frame of its result.
+    """
+    result, times = run_grid_of(spec, outdir)
+    return result.to_dataframe(**spec.constants), times
+
+
+def run_grid_of(spec: ExperimentSpec, outdir: Path) -> tuple[GridResult | ShardResult, dict]:
+    """Trains the teachers, runs every configuration × seed, returns the result.
+
     Args:
       spec: the experiment.
       outdir: the study's output directory (checkpoints go to ``outdir/checkpoint/<name>``).
 
     Returns:
-      The per-episode frame (``GridResult.to_dataframe`` with the spec's constants; of the
+      The result (its ``to_dataframe(**spec.constants)`` is the per-episode frame; of the
       share's runs only, in run order, for a sharded spec) and the wall times in seconds:
       ``teacher_training_s`` (shared teachers only; per-run teachers train inside the run),
       ``compile_run_s`` and its part ``compile_s`` spent compiling; a sharded spec adds
@@ -167,7 +177,7 @@ def run_experiment(spec: ExperimentSpec, outdir: Path) -> tuple[pd.DataFrame, di
         times["shard"] = shard_record(spec, result)
     else:
         check_finite(result.finite, result.configs, spec.name)
-    return result.to_dataframe(**spec.constants), times
+    return result, times
 
 
 def shard_record(spec: ExperimentSpec, result) -> dict:
@@ -269,15 +279,17 @@ def run_study(
     outdir = Path(outdir)
     specs = tuple(specs)
     started = time.perf_counter()
-    frames, experiments = [], {}
+    framed, experiments = [], {}
     ahead = ThreadPoolExecutor(1, thread_name_prefix="mtjax-compile-ahead")
+    framing = ThreadPoolExecutor(1, thread_name_prefix="mtjax-frames")
     compiled = [ahead.submit(compile_experiment, s) for s in specs[1:]]
     try:
         for spec, ready in zip(specs, [None, *compiled], strict=True):
             if ready is not None:
                 ready.result()  # its programs are ready (or will compile here)
-            frame, times = run_experiment(spec, outdir)
-            frames.append(frame)
+            result, times = run_grid_of(spec, outdir)
+            # the frame is made while the next experiment runs (its host is mostly waiting)
+            framed.append(framing.submit(result.to_dataframe, **spec.constants))
             experiments[spec.name] = {
                 **times,
                 "n_configs": spec.n_configs,
@@ -286,8 +298,10 @@ def run_study(
                 "config": spec.config,
                 "info": spec.info.to_dict(),
             }
+        frames = [f.result() for f in framed]
     finally:
         ahead.shutdown(wait=False, cancel_futures=True)
+        framing.shutdown(wait=False, cancel_futures=True)
     episodes = align_episodes(frames)  # one frame per experiment: never copied into one
     if any(s.sharded for s in specs):
         return write_shard(outdir, name, specs, episodes, experiments, config_yaml, started)
