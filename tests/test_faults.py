@@ -20,7 +20,7 @@ import pytest
 
 import mtjax
 from mtjax.core.errors import DirectoryInUse, Interrupted, ResourceError, StorageError
-from mtjax.engine import footprint, io
+from mtjax.engine import checkpoint, footprint, io
 from mtjax.engine.checkpoint import Checkpoint
 from mtjax.engine.interrupt import stop_between_chunks
 from mtjax.engine.lock import LOCK_NAME, DirectoryLock
@@ -197,6 +197,56 @@ def test_a_checkpoint_file_without_its_commit_record_is_not_read(three_chunks, w
     (three_chunks / "b00000_e0000010-0000015.sha256").unlink()  # killed before the record
     result, chunks = resumed_from(three_chunks)
     assert chunks[0] == 15
+    assert_same(result, want)
+
+
+@pytest.mark.parametrize(
+    ("values", "stored"),
+    [
+        ([0, 3, 255], np.uint8),
+        ([-3, 0, 100], np.int8),
+        ([-1, 255], np.int16),
+        ([-200, 70000], np.int32),  # needs all 32 bits: kept
+    ],
+)
+def test_integer_leaves_are_saved_narrowed_and_read_in_their_own_dtype(values, stored):
+    tree = {"i": np.array(values, np.int32), "f": np.array([0.5, 2.0], np.float32)}
+    arrays = checkpoint._arrays(tree)
+    assert arrays["a1"].dtype == stored and arrays["a0"].dtype == np.float32
+    back = checkpoint._restored(arrays)
+    assert set(back) == {"a0", "a1"}
+    for got, leaf in zip((back["a0"], back["a1"]), (tree["f"], tree["i"]), strict=True):
+        assert got.dtype == leaf.dtype
+        np.testing.assert_array_equal(got, leaf)
+
+
+def test_a_checkpoint_holds_narrowed_integers_and_resumes_in_the_engines_dtypes(three_chunks, want):
+    with np.load(three_chunks / "b00000_e0000010-0000015.npz") as npz:
+        assert "dtypes" in npz.files  # step counts and advised steps fit a byte
+        narrowed = {str(e).split(":")[0] for e in npz["dtypes"]}
+        assert all(npz[name].dtype.itemsize == 1 for name in narrowed)
+    result, _ = resumed_from(three_chunks)
+    assert_same(result, want)
+    for name, value in want.items():
+        assert result.metrics[name].dtype == value.dtype, name
+
+
+def test_a_checkpoint_written_before_integers_were_narrowed_resumes(three_chunks, want):
+    for record in three_chunks.glob("*.sha256"):
+        lines = []
+        for line in record.read_text().splitlines():
+            name = line.split()[1]
+            if not (three_chunks / name).exists():  # an older state, removed as they are
+                lines.append(line + "\n")
+                continue
+            with np.load(three_chunks / name) as npz:
+                arrays = checkpoint._restored({k: npz[k] for k in npz.files})
+            data = checkpoint.npz_bytes(arrays)  # the old format: every leaf in its own dtype
+            (three_chunks / name).write_bytes(data)
+            lines.append(f"{checkpoint.sha256(data)}  {name}\n")
+        record.write_text("".join(lines))
+    result, chunks = resumed_from(three_chunks)
+    assert chunks[0] == 20  # resumed where it stopped, nothing recomputed
     assert_same(result, want)
 
 

@@ -56,11 +56,11 @@ def fingerprint(*parts) -> str:
     return h.hexdigest()[:16]
 
 
-def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
-    """``arrays`` as the bytes of an ``.npz`` file."""
+def npz_bytes(arrays: dict[str, np.ndarray]) -> memoryview:
+    """``arrays`` as the bytes of an ``.npz`` file (a view of its buffer: not copied again)."""
     buf = bytes_io.BytesIO()
     np.savez(buf, **arrays)
-    return buf.getvalue()
+    return buf.getbuffer()
 
 
 def sha256(data: bytes) -> str:
@@ -68,7 +68,36 @@ def sha256(data: bytes) -> str:
 
 
 def _arrays(tree) -> dict[str, np.ndarray]:
-    return {f"a{i}": np.asarray(x) for i, x in enumerate(jax.tree.leaves(tree))}
+    """A tree's leaves as ``a0, a1, ...``, each integer leaf in the narrowest integer dtype that
+    holds its values (a step count or advised steps fit a byte: ~40% of a chunk's metrics), its
+    own dtype listed in ``dtypes`` for :func:`_restored`."""
+    arrays, dtypes = {}, []
+    for i, x in enumerate(jax.tree.leaves(tree)):
+        x = np.asarray(x)
+        if x.dtype.kind in "iu" and x.size:
+            narrow = _narrowest(int(x.min()), int(x.max()))
+            if narrow.itemsize < x.dtype.itemsize:
+                dtypes.append(f"a{i}:{x.dtype.str}")
+                x = x.astype(narrow)
+        arrays[f"a{i}"] = x
+    return arrays | ({"dtypes": np.array(dtypes)} if dtypes else {})
+
+
+def _narrowest(lo: int, hi: int) -> np.dtype:
+    """The smallest integer dtype that holds ``lo`` and ``hi`` (unsigned where ``lo >= 0``)."""
+    kinds = "uint8 uint16 uint32 uint64" if lo >= 0 else "int8 int16 int32 int64"
+    fits = (np.dtype(k) for k in kinds.split())
+    return next((d for d in fits if np.iinfo(d).min <= lo and hi <= np.iinfo(d).max), np.int64)
+
+
+def _restored(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The arrays of :func:`_arrays` in their own dtypes again (a file without ``dtypes``, as
+    written before integers were narrowed, is read as it is)."""
+    arrays = dict(arrays)
+    for entry in arrays.pop("dtypes", ()):
+        name, dtype = str(entry).split(":")
+        arrays[name] = arrays[name].astype(dtype)
+    return arrays
 
 
 def _tree(treedef, npz) -> object:
@@ -195,7 +224,7 @@ class Checkpoint:
             log.warning("checkpoint file %s is damaged (checksum mismatch); recomputing it", path)
             return None
         npz = np.load(bytes_io.BytesIO(data))
-        return {k: npz[k] for k in npz.files}
+        return _restored({k: npz[k] for k in npz.files})
 
     def _drop_after(self, block: int, end: int) -> None:
         """Removes ``block``'s files that reach past episode ``end`` (never committed, or
