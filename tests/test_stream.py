@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 
 import mtjax
 from mtjax.core.errors import ConfigError
-from mtjax.engine import io
+from mtjax.engine import io, stream
 from mtjax.engine.stream import block_file, stream_grid
 
 BASE = mtjax.bias_run(n_episodes=12)
@@ -43,6 +44,17 @@ def test_blocks_on_disk_hold_the_runs_of_run_grid(tmp_path, want):
     configs = pd.read_csv(tmp_path / "configs.csv", index_col="config")
     np.testing.assert_allclose(configs.loc[got["config"], "rho"], got["rho"])
     assert not list((tmp_path / "checkpoint").glob("*.npz"))  # written blocks leave no chunks
+
+
+def test_a_block_written_in_parts_reads_back_as_written_whole(tmp_path, want, monkeypatch):
+    whole = stream_grid(BASE, AXES, out=tmp_path / "whole", experiment="bias", **KW)
+    monkeypatch.setattr(stream, "PART_RUNS", 3)  # the block of 4 runs: parts of 3 and 1 runs
+    parts = stream_grid(BASE, AXES, out=tmp_path / "parts", experiment="bias", **KW)
+    assert pq.ParquetFile(whole.files[0]).num_row_groups == 1
+    assert pq.ParquetFile(parts.files[0]).num_row_groups == 2
+    for a, b in zip(whole.files, parts.files, strict=True):
+        pd.testing.assert_frame_equal(pd.read_parquet(b), pd.read_parquet(a))  # dtypes too
+    assert_same_runs(read(tmp_path / "parts"), want)
 
 
 def test_an_interrupted_stream_resumes_to_the_same_runs(tmp_path, want, monkeypatch):

@@ -24,7 +24,6 @@ import io as bytes_io
 import logging
 import re
 import shutil
-from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import jax
@@ -240,41 +239,6 @@ class Checkpoint:
         """Removes ``block``'s files (once its results are stored elsewhere); the stamp stays."""
         for path in self.dir.glob(f"b{block:05d}_*"):
             path.unlink()
-
-
-class SavesBehind:
-    """Saves a :class:`Checkpoint`'s chunks in one background thread while the next chunk runs.
-
-    The engine releases Python's lock while it computes, so packing, hashing and syncing a
-    chunk's files overlaps the next chunk. Saves stay in order and at most one is in flight:
-    :meth:`save` first waits for the previous one, and so does leaving the ``with`` block,
-    whatever ends it (a SIGTERM stops after the chunk in flight, saved). A failed save raises at
-    the next :meth:`save` or :meth:`wait`, one chunk later than a save in the foreground would.
-    """
-
-    def __init__(self, store: Checkpoint):
-        self.store = store
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mtjax-checkpoint")
-        self._pending: Future | None = None
-
-    def save(self, progress: Progress) -> None:
-        self.wait()
-        self._pending = self._pool.submit(self.store.save, progress)
-
-    def wait(self) -> None:
-        """Returns once the save in flight, if any, is on disk (re-raising its error)."""
-        pending, self._pending = self._pending, None
-        if pending is not None:
-            pending.result()
-
-    def __enter__(self) -> SavesBehind:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        try:
-            self.wait()
-        finally:
-            self._pool.shutdown()
 
 
 def _read_record(path: Path) -> dict[str, str]:

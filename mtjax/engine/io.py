@@ -16,7 +16,7 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -124,14 +124,16 @@ def write_csv(path: str | Path, frame: pd.DataFrame) -> Path:
     return write_with(path, lambda tmp: frame.to_csv(tmp, index=False))
 
 
-def write_parquet(path: str | Path, frame: pd.DataFrame | Sequence[pd.DataFrame]) -> Path:
+def write_parquet(path: str | Path, frame: pd.DataFrame | Iterable[pd.DataFrame]) -> Path:
     """Writes ``frame`` as Parquet (pyarrow) without its index.
 
     Given frames, writes their rows in order as one file, which reads back as their
     concatenation; frames of the same columns and dtypes are written one after another,
-    without first being copied into one frame.
+    without first being copied into one frame. Frames given by an iterator are made one at a
+    time, each once the one before is written (they must be alike: a row group each), so a
+    file of many rows never holds them all in memory at once.
     """
-    frames = [frame] if isinstance(frame, pd.DataFrame) else list(frame)
+    frames = [frame] if isinstance(frame, pd.DataFrame) else frame
     return write_with(path, lambda tmp: _write_frames(tmp, frames))
 
 
@@ -140,13 +142,14 @@ def alike(frames: Sequence[pd.DataFrame]) -> bool:
     return all(f.dtypes.equals(frames[0].dtypes) for f in frames[1:])
 
 
-def _write_frames(path: Path, frames: list[pd.DataFrame]) -> None:
-    if len(frames) == 1 or not alike(frames):
+def _write_frames(path: Path, frames: Iterable[pd.DataFrame]) -> None:
+    if isinstance(frames, Sequence) and (len(frames) == 1 or not alike(frames)):
         whole = frames[0] if len(frames) == 1 else pd.concat(frames, ignore_index=True)
         whole.to_parquet(path, index=False)
         return
-    first = pa.Table.from_pandas(frames[0], preserve_index=False)
+    frames = iter(frames)
+    first = pa.Table.from_pandas(next(frames), preserve_index=False)
     with pq.ParquetWriter(path, first.schema) as writer:
         writer.write_table(first)
-        for frame in frames[1:]:
+        for frame in frames:
             writer.write_table(pa.Table.from_pandas(frame, first.schema, preserve_index=False))

@@ -29,12 +29,15 @@ import pyarrow.parquet as pq
 
 from mtjax.core.teachers import TeacherProfiles, Teachers
 from mtjax.engine import io
+from mtjax.engine.behind import Behind
 from mtjax.engine.checkpoint import Checkpoint
 from mtjax.engine.execute import Block
 from mtjax.engine.lock import DirectoryLock
 from mtjax.engine.results import episode_frame, named_metrics
 from mtjax.engine.rollout import RunParams
 from mtjax.engine.study import execute, prepare
+
+PART_RUNS = 250  # runs per Parquet row group: a block's frame is made a part at a time
 
 
 class Streamed(NamedTuple):
@@ -109,17 +112,25 @@ def _stream(grid, out: Path, store: Checkpoint, seeds, fresh, devices, progress,
 
     def save(b: Block) -> None:
         run = np.arange(b.runs.start, b.runs.stop)
-        config, n_episodes = run // seeds, b.metrics.ret.shape[1]
         metrics = named_metrics(b.metrics, np.asarray(grid.params.advice.budget)[run])
-        frame = episode_frame(grid.configs, config, run % seeds, metrics, **constants)
-        frame.insert(len(constants), "config", np.repeat(config, n_episodes))
         finite[b.index], steps[b.index] = b.finite, int(metrics["length"].sum())
-        frame["finite"] = np.repeat(finite[b.index], n_episodes)
-        io.write_parquet(block_file(out, b.index), frame)
+
+        def part(runs: slice) -> pd.DataFrame:  # the block's rows of these runs
+            config, n_episodes = run[runs] // seeds, b.metrics.ret.shape[1]
+            taken = {k: v[runs] for k, v in metrics.items()}
+            frame = episode_frame(grid.configs, config, run[runs] % seeds, taken, **constants)
+            frame.insert(len(constants), "config", np.repeat(config, n_episodes))
+            frame["finite"] = np.repeat(b.finite[runs], n_episodes)
+            return frame
+
+        parts = (slice(i, i + PART_RUNS) for i in range(0, len(run), PART_RUNS))
+        io.write_parquet(block_file(out, b.index), map(part, parts))
         store.discard(b.index)
 
     done = lambda b: block_file(out, b).exists()  # noqa: E731
-    execute(grid, save, devices=devices, progress=progress, store=store, skip=done)
+    # each block's file is written while the next block runs
+    with Behind(save, "mtjax-block-files") as files:
+        execute(grid, files.submit, devices=devices, progress=progress, store=store, skip=done)
     files = tuple(block_file(out, b) for b in range(grid.n_blocks))
     flags = [finite[b] if b in finite else _finite_runs(f) for b, f in enumerate(files)]
     shape = (len(grid.configs), seeds)

@@ -22,7 +22,8 @@ from mtjax.core.errors import ConfigError
 from mtjax.core.teachers import TeacherProfiles, Teachers
 from mtjax.core.types import PRNGKey
 from mtjax.engine import interrupt
-from mtjax.engine.checkpoint import Checkpoint, SavesBehind, fingerprint
+from mtjax.engine.behind import Behind
+from mtjax.engine.checkpoint import Checkpoint, fingerprint
 from mtjax.engine.execute import (
     Block,
     Progress,
@@ -379,12 +380,12 @@ def execute(
         bar.update(0 if saved is None else -(-saved.next_episode // grid.chunk))
         return saved
 
-    saves = None if store is None else SavesBehind(store)
+    saves = None if store is None else Behind(store.save, "mtjax-checkpoint")
 
     def tick(p: Progress) -> None:
         bar.update(1)
         if saves is not None:
-            saves.save(p)
+            saves.submit(p)  # saved while the next chunk runs
         if on_chunk is not None:
             on_chunk(p)
         interrupt.check()  # a SIGTERM or Ctrl-C while the chunk ran: stop, it is saved

@@ -1,4 +1,5 @@
-"""``SavesBehind``: chunk saves in a background thread, in order, one in flight, none lost."""
+"""``Behind``: chunk saves (or any work) in a background thread, in order, one in flight, none
+lost."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import threading
 
 import pytest
 
-from mtjax.engine.checkpoint import SavesBehind
+from mtjax.engine.behind import Behind
 
 
 class SlowStore:
@@ -33,20 +34,20 @@ class SlowStore:
 
 def test_saves_run_behind_the_caller_in_order_one_at_a_time():
     store = SlowStore()
-    with SavesBehind(store) as saves:
-        saves.save(1)
+    with Behind(store.save, "test") as saves:
+        saves.submit(1)
         assert store.running.acquire(timeout=10)  # the save runs while the caller goes on
         assert store.saved == []
         store.gate.set()
         for chunk in (2, 3, 4):
-            saves.save(chunk)
+            saves.submit(chunk)
     assert store.saved == [1, 2, 3, 4] and store.most_in_flight == 1
 
 
 def test_leaving_waits_for_the_save_in_flight_even_on_an_error():
     store = SlowStore()
-    with pytest.raises(KeyboardInterrupt), SavesBehind(store) as saves:
-        saves.save(1)
+    with pytest.raises(KeyboardInterrupt), Behind(store.save, "test") as saves:
+        saves.submit(1)
         assert store.running.acquire(timeout=10)
         threading.Timer(0.2, store.gate.set).start()
         raise KeyboardInterrupt  # what a Ctrl-C after the chunk does
@@ -56,11 +57,11 @@ def test_leaving_waits_for_the_save_in_flight_even_on_an_error():
 def test_a_failed_save_raises_at_the_next_save():
     store = SlowStore(fail_on=1)
     store.gate.set()
-    saves = SavesBehind(store)
-    saves.save(1)
+    saves = Behind(store.save, "test")
+    saves.submit(1)
     with pytest.raises(OSError, match="No space left"):
-        saves.save(2)
-    saves.save(3)
+        saves.submit(2)
+    saves.submit(3)
     saves.wait()
     assert store.saved == [3]
     saves.__exit__(None, None, None)
