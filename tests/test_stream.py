@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import threading
+import time
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
@@ -10,6 +14,7 @@ import pytest
 import mtjax
 from mtjax.core.errors import ConfigError
 from mtjax.engine import io, stream
+from mtjax.engine.checkpoint import Checkpoint
 from mtjax.engine.stream import block_file, stream_grid
 
 BASE = mtjax.bias_run(n_episodes=12)
@@ -55,6 +60,32 @@ def test_a_block_written_in_parts_reads_back_as_written_whole(tmp_path, want, mo
     for a, b in zip(whole.files, parts.files, strict=True):
         pd.testing.assert_frame_equal(pd.read_parquet(b), pd.read_parquet(a))  # dtypes too
     assert_same_runs(read(tmp_path / "parts"), want)
+
+
+def test_a_block_is_written_behind_only_once_its_last_chunk_is_saved(tmp_path, want, monkeypatch):
+    # the block's file is written (and its checkpoint removed) in a thread while the next block
+    # runs; a slow last save must finish first, or its files would outlive the removal
+    saved, save = [], Checkpoint.save
+
+    def slow_save(self, progress):
+        time.sleep(0.2)
+        save(self, progress)
+        saved.append((progress.block, progress.next_episode))
+
+    monkeypatch.setattr(Checkpoint, "save", slow_save)
+    threads = []
+    write = io.write_parquet
+
+    def write_from(path, frames):
+        threads.append(threading.current_thread().name)
+        assert (int(Path(path).stem.split("_")[1]), 12) in saved  # the block's last chunk
+        return write(path, frames)
+
+    monkeypatch.setattr(io, "write_parquet", write_from)
+    stream_grid(BASE, AXES, out=tmp_path, experiment="bias", **KW)
+    assert all(name.startswith("mtjax-block-files") for name in threads) and len(threads) == 2
+    assert not list((tmp_path / "checkpoint").glob("b*"))  # every block's chunks removed
+    assert_same_runs(read(tmp_path), want)
 
 
 def test_an_interrupted_stream_resumes_to_the_same_runs(tmp_path, want, monkeypatch):
