@@ -2,8 +2,9 @@
 # Issue 12's GPU check: +exp=paper end to end (cold, then warm), the benchmark on one device, and
 # the 100,000-run stream, in one short run on a machine with one GPU. Its Python must already
 # have JAX with CUDA, NumPy, pandas, pyarrow, SciPy, statsmodels and matplotlib (the lent
-# machines' image does); Hydra, OmegaConf and flatbuffers may travel as wheels in .whl/ (docs/PERFORMANCE.md,
-# "A GPU check, prepared"). Everything it prints goes to $OUT/log.txt too (default gpu_check/).
+# machines' image does); Hydra, OmegaConf and flatbuffers may travel as wheels in .whl/
+# (docs/PERFORMANCE.md, "A GPU check, prepared"). Everything it prints goes to $OUT/log.txt too
+# (default gpu_check/).
 #
 #   bash benchmarks/gpu_check.sh                # the whole check
 #   SCALE=quick bash benchmarks/gpu_check.sh    # 5 seeds x 200 episodes: a dry run, on a CPU too
