@@ -356,9 +356,10 @@ class _Program(NamedTuple):
 def _spec(x) -> jax.ShapeDtypeStruct:
     """What the export sees of a leaf: its shape, dtype and weak type, and its sharding only
     where the leaf is committed to it (an uncommitted scalar goes wherever the others are)."""
+    aval = jax.typeof(x)
     sharding = x.sharding if getattr(x, "committed", False) else None
-    weak = getattr(jax.typeof(x), "weak_type", False)
-    return jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding, weak_type=weak)
+    weak = getattr(aval, "weak_type", False)
+    return jax.ShapeDtypeStruct(aval.shape, aval.dtype, sharding=sharding, weak_type=weak)
 
 
 def _raw(leaves: list) -> tuple[list, tuple]:
@@ -367,10 +368,8 @@ def _raw(leaves: list) -> tuple[list, tuple]:
     Stored programs take and return keys as raw data: JAX's key-reuse checker cannot see inside
     an exported call and would count every key passed to it as consumed. Their use inside is
     checked when the function is traced for its export."""
-    impls = tuple(
-        str(jax.random.key_impl(x)) if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key) else None
-        for x in leaves
-    )
+    is_key = lambda x: jax.dtypes.issubdtype(jax.typeof(x).dtype, jax.dtypes.prng_key)  # noqa: E731
+    impls = tuple(str(jax.random.key_impl(x)) if is_key(x) else None for x in leaves)
     raw = [x if i is None else jax.random.key_data(x) for x, i in zip(leaves, impls, strict=True)]
     return raw, impls
 
