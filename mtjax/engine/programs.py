@@ -111,7 +111,7 @@ def source_digest() -> str:
 
 @functools.cache
 def _machine() -> str:
-    """What the compiled code depends on beyond the program: versions and the CPU's features."""
+    """What a stored program depends on beyond its source: versions and the CPU's features."""
     flags = ""
     try:
         with open("/proc/cpuinfo") as f:
