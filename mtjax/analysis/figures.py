@@ -17,9 +17,14 @@ import pandas as pd
 from matplotlib import patheffects
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from scipy import stats as sps
 
-from mtjax.analysis.tables import DEFAULT_KEYS, config_labels, moving_average, teacher_columns
+from mtjax.analysis.tables import (
+    DEFAULT_KEYS,
+    config_labels,
+    moving_average,
+    t_half_width,
+    teacher_columns,
+)
 
 DPI = 150
 OKABE_ITO = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442")
@@ -351,9 +356,7 @@ GRID_AXES = ("rho", "omega", "sigma")  # the configuration keys one job's progra
 
 def _ci_half(std: pd.Series, n: pd.Series) -> np.ndarray:
     """Half-width of the 95% t-interval of a mean over ``n`` runs (NaN below two runs)."""
-    n = n.to_numpy(float)
-    half = sps.t.ppf(0.975, np.maximum(n - 1, 1)) / np.sqrt(n) * std.to_numpy(float)
-    return np.where(n > 1, half, np.nan)
+    return t_half_width(n.to_numpy(float)) * std.to_numpy(float)
 
 
 def _sweep_lines(rows: pd.DataFrame, others: Sequence[str]) -> tuple[pd.Series, bool]:

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
-from scipy import stats as sps
+from scipy import special
 
 from mtjax.engine.metrics import COUNTERS, share_column
 
@@ -318,6 +318,15 @@ def summary_table(runs: pd.DataFrame, keys: Sequence[str] = DEFAULT_KEYS) -> pd.
     return summary.reset_index()
 
 
+def t_half_width(n: np.ndarray) -> np.ndarray:
+    """Per mean over ``n`` values, the half-width of its 95% t-interval in standard deviations:
+    the Student-t quantile over √n (NaN below two values). ``scipy.special`` computes the
+    quantile, as ``scipy.stats.t.ppf`` does, without loading ``scipy.stats``."""
+    n = np.asarray(n, float)
+    half = special.stdtrit(np.maximum(n - 1, 1), 0.975) / np.sqrt(n)
+    return np.where(n > 1, half, np.nan)
+
+
 def moving_average(values: np.ndarray, window: int) -> np.ndarray:
     """Trailing moving average; the first ``window - 1`` points average what exists so far.
 
@@ -380,9 +389,7 @@ def learning_curve(
         success_rate=("success", "mean"),
         sd_success=("success", "std"),
     )
-    n = curve["n_seeds"].to_numpy()
-    half = sps.t.ppf(0.975, np.maximum(n - 1, 1)) / np.sqrt(n)
-    half = np.where(n > 1, half, np.nan)
+    half = t_half_width(curve["n_seeds"].to_numpy())
     for name, mean, sd in (
         ("return", "mean_return", "sd_return"),
         ("success", "success_rate", "sd_success"),
