@@ -1,105 +1,103 @@
 """mtjax: multi-teacher tabular Q-learning studies as one vectorised, compiled JAX program.
 
 The names below are the notebook API; each is a pure function or a params builder, unbatched
-unless it says otherwise (``run_grid`` batches).
+unless it says otherwise (``run_grid`` batches). Each is imported at its first use
+(``mtjax.run_grid``, ``from mtjax import run_grid``), so that ``import mtjax`` alone, which every
+module of the package implies, loads nothing: the command line starts its analysis workers
+first (:mod:`mtjax.sweep`).
 """
 
-from mtjax.core.advice import (
-    Advice,
-    AdviceInputs,
-    AdviceParams,
-    Advised,
-    advice_params,
-    advise,
-    perceived_goal,
-)
-from mtjax.core.credit import Credit, CreditInputs, Scores, credit
-from mtjax.core.env import EnvParams, EnvState, RewardProfile, reset, reward_profile, step
-from mtjax.core.qlearning import (
-    AgentParams,
-    agent_params,
-    epsilon,
-    epsilon_greedy,
-    greedy,
-    q_update,
-)
-from mtjax.core.selection import (
-    RULES,
-    Selection,
-    SelectionInputs,
-    SelectionParams,
-    argmax_rule,
-    select,
-    selection_params,
-)
-from mtjax.core.teachers import (
-    TeacherProfiles,
-    Teachers,
-    bias_profiles,
-    drift_specialists,
-    teacher_profiles,
-)
-from mtjax.engine.devices import whole_loops
-from mtjax.engine.grid import AXES, product, run_key
-from mtjax.engine.presets import bias_run, drift_run, run_params
-from mtjax.engine.results import GridResult
-from mtjax.engine.rollout import EpisodeMetrics, RunParams, RunState, episode, run, run_episodes
-from mtjax.engine.stream import Streamed, stream_grid
-from mtjax.engine.study import run_grid
-from mtjax.engine.training import train_teachers
+from __future__ import annotations
 
-__all__ = [
-    "AXES",
-    "RULES",
-    "Advice",
-    "AdviceInputs",
-    "AdviceParams",
-    "Advised",
-    "Credit",
-    "CreditInputs",
-    "AgentParams",
-    "EnvParams",
-    "EnvState",
-    "EpisodeMetrics",
-    "GridResult",
-    "RewardProfile",
-    "RunParams",
-    "RunState",
-    "Scores",
-    "Selection",
-    "SelectionInputs",
-    "SelectionParams",
-    "Streamed",
-    "TeacherProfiles",
-    "Teachers",
-    "advice_params",
-    "advise",
-    "agent_params",
-    "argmax_rule",
-    "bias_profiles",
-    "bias_run",
-    "credit",
-    "drift_run",
-    "drift_specialists",
-    "episode",
-    "epsilon",
-    "epsilon_greedy",
-    "greedy",
-    "perceived_goal",
-    "product",
-    "q_update",
-    "reset",
-    "reward_profile",
-    "run",
-    "run_episodes",
-    "run_grid",
-    "run_key",
-    "run_params",
-    "select",
-    "selection_params",
-    "step",
-    "stream_grid",
-    "teacher_profiles",
-    "train_teachers",
-    "whole_loops",
-]
+import importlib
+
+_API = {
+    "mtjax.core.advice": (
+        "Advice",
+        "AdviceInputs",
+        "AdviceParams",
+        "Advised",
+        "advice_params",
+        "advise",
+        "perceived_goal",
+    ),
+    "mtjax.core.credit": (
+        "Credit",
+        "CreditInputs",
+        "Scores",
+        "credit",
+    ),
+    "mtjax.core.env": (
+        "EnvParams",
+        "EnvState",
+        "RewardProfile",
+        "reset",
+        "reward_profile",
+        "step",
+    ),
+    "mtjax.core.qlearning": (
+        "AgentParams",
+        "agent_params",
+        "epsilon",
+        "epsilon_greedy",
+        "greedy",
+        "q_update",
+    ),
+    "mtjax.core.selection": (
+        "RULES",
+        "Selection",
+        "SelectionInputs",
+        "SelectionParams",
+        "argmax_rule",
+        "select",
+        "selection_params",
+    ),
+    "mtjax.core.teachers": (
+        "TeacherProfiles",
+        "Teachers",
+        "bias_profiles",
+        "drift_specialists",
+        "teacher_profiles",
+    ),
+    "mtjax.engine.devices": ("whole_loops",),
+    "mtjax.engine.grid": (
+        "AXES",
+        "product",
+        "run_key",
+    ),
+    "mtjax.engine.presets": (
+        "bias_run",
+        "drift_run",
+        "run_params",
+    ),
+    "mtjax.engine.results": ("GridResult",),
+    "mtjax.engine.rollout": (
+        "EpisodeMetrics",
+        "RunParams",
+        "RunState",
+        "episode",
+        "run",
+        "run_episodes",
+    ),
+    "mtjax.engine.stream": (
+        "Streamed",
+        "stream_grid",
+    ),
+    "mtjax.engine.study": ("run_grid",),
+    "mtjax.engine.training": ("train_teachers",),
+}
+_MODULE_OF = {name: module for module, names in _API.items() for name in names}
+
+__all__ = sorted(_MODULE_OF)
+
+
+def __getattr__(name: str):
+    if name not in _MODULE_OF:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_MODULE_OF[name]), name)
+    globals()[name] = value  # later uses find it at once
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

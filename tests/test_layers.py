@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent / "mtjax"
 LAYERS = ("core", "engine", "analysis", "audit", "cli")  # lowest first
+# The modules that import by name: the lazy notebook API, and the analysis workers' tasks and
+# preloads. The names they import are string constants, which _imports counts as imports.
+BY_NAME = {"mtjax"}
+NAMED = re.compile(r"mtjax(\.\w+)+(:\w+)?")  # a module, or "module:function"
 
 
 def _modules() -> dict[str, Path]:
@@ -16,13 +21,17 @@ def _modules() -> dict[str, Path]:
     }
 
 
-def _imports(path: Path) -> list[str]:
+def _imports(path: Path, named: bool = True) -> list[str]:
+    """The mtjax modules ``path`` imports; ``named``: with those it names as strings (imported
+    where they are used, so they count for the layers but make no import cycle)."""
     found = []
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             found += [node.module] + [f"{node.module}.{a.name}" for a in node.names]
         elif isinstance(node, ast.Import):
             found += [a.name for a in node.names]
+        elif named and isinstance(node, ast.Constant) and isinstance(node.value, str):
+            found += [node.value.split(":")[0]] if NAMED.fullmatch(node.value) else []
     return [m for m in found if m == "mtjax" or m.startswith("mtjax.")]
 
 
@@ -51,7 +60,7 @@ def test_no_module_imports_from_a_layer_above_it():
 
 def test_no_import_cycles():
     mods = _modules()
-    edges = {m: {t for t in _imports(p) if t in mods and t != m} for m, p in mods.items()}
+    edges = {m: {t for t in _imports(p, False) if t in mods and t != m} for m, p in mods.items()}
     for m in ("mtjax", "mtjax.sweep"):  # the entry points re-export; nothing imports them back
         edges.pop(m)
     done, path = set(), []
@@ -70,8 +79,13 @@ def test_no_import_cycles():
         visit(m)
 
 
-def test_no_imports_by_string_or_path():
+def test_no_imports_by_string_or_path_but_of_names_the_layer_checks_see():
     for module, path in _modules().items():
         text = path.read_text()
         for needle in ("import_module", "spec_from_file_location", "__import__("):
-            assert needle not in text, f"{module} uses {needle}"
+            assert needle not in text or module in BY_NAME, f"{module} uses {needle}"
+
+
+def test_the_api_names_modules_that_exist():
+    mods = _modules()
+    assert {t for t in _imports(PACKAGE / "__init__.py")} <= set(mods)
