@@ -36,7 +36,7 @@ from mtjax.audit.claims import (
     measure_claims,
 )
 from mtjax.audit.consistency_report import consistency_markdown, pair_rows
-from mtjax.audit.report import bias_profiles_context
+from mtjax.audit.context import bias_profiles_context
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_FIGURES = {

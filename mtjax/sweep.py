@@ -1,7 +1,14 @@
-"""``python -m mtjax.sweep``: the Hydra command line (:mod:`mtjax.cli.sweep`)."""
+"""``python -m mtjax.sweep``: the Hydra command line (:mod:`mtjax.cli.sweep`).
 
-from mtjax.cli.sweep import leave, main
+Before it imports the command line, it starts the server its analysis workers are forked from
+(:func:`mtjax.cli.workers.start_server`), which imports their modules on another core meanwhile.
+"""
 
 if __name__ == "__main__":
+    from mtjax.cli.workers import start_server
+
+    start_server()
+    from mtjax.cli.sweep import leave, main
+
     main()
     leave()  # only once main returned: an error or a stop has exited with its own code

@@ -391,7 +391,7 @@ def test_best_mean_return_at_full_success_is_the_mean_shortest_path_return():
 
 
 def test_audit_markdown_has_one_row_per_claim(tmp_path: Path):
-    text = audit_markdown(tmp_path, fake_runs(seeds=2), pd.DataFrame(), {}, n_resamples=99)
+    text = audit_markdown(tmp_path, fake_runs(seeds=2), n_resamples=99)
     assert text.startswith("## Claims vs measured")
     assert "**Verdict rule.**" in text and "## Internal consistency" in text
     assert sum(line.startswith("| `") for line in text.splitlines()) >= 2 * len(CLAIMS)

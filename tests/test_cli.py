@@ -24,6 +24,8 @@ from mtjax.analysis.tables import (
     present_keys,
     teacher_columns,
 )
+from mtjax.audit import report as audit_report
+from mtjax.audit.context import bias_profiles_context
 from mtjax.cli import pipeline, report, sweep
 from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
 from mtjax.core.errors import ConfigError
@@ -190,13 +192,21 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["a.md"]
 
 
-def test_report_appends_the_audit_only_when_asked(monkeypatch):
-    fake = lambda outdir, runs, summary, stats: "## Claims vs measured"  # noqa: E731
-    monkeypatch.setattr(report, "audit_markdown", fake)
+def test_the_audit_runs_when_its_result_is_asked_for_and_ends_the_report(monkeypatch, tmp_path):
+    calls = []
+
+    def fake(outdir, runs, context):
+        calls.append(context)
+        return "## Claims vs measured"
+
+    monkeypatch.setattr(audit_report, "audit_markdown", fake)
     monkeypatch.setattr(report, "SECTIONS", (lambda inputs: "# Study",))
     inputs = report.ReportInputs("paper", Path("."), (), None, None, {}, {}, ())
-    assert report.build_report(inputs, audit=False) == "# Study\n"
-    assert report.build_report(inputs, audit=True).endswith("## Claims vs measured\n")
+    assert report.build_report(inputs) == "# Study\n"
+    audited = report.start_audit(tmp_path, pd.DataFrame())  # no workers: at result(), here
+    assert calls == []
+    assert report.build_report(inputs, audit=audited.result()).endswith("## Claims vs measured\n")
+    assert calls == [bias_profiles_context()]  # computed by the caller: workers never touch JAX
 
 
 def check_outputs(outdir: Path, experiments: set[str]) -> None:
@@ -289,14 +299,15 @@ def test_the_compile_cache_is_filled_then_read_and_changes_no_result(tmp_path):
 
 
 @pytest.mark.e2e
-def test_multirun_writes_one_result_set_per_drift_interval(tmp_path):
+def test_multirun_writes_one_result_set_per_drift_interval_with_its_figures(tmp_path):
     sweep_dir = tmp_path / "multi"
-    args = ["-m", "+exp=drift", "env.drift_interval=5,10", *TINY, "report.figures=false"]
+    args = ["-m", "+exp=drift", "env.drift_interval=5,10", *TINY]
     done = cli(*args, f"hydra.sweep.dir={sweep_dir}", cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
     taus = set()
-    for job in ("0", "1"):
+    for job in ("0", "1"):  # the second job in the same process, its analysis workers anew
         check_outputs(sweep_dir / job, {"drift"})
+        assert {"selection_drift", "heatmap_drift"} <= figure_names(sweep_dir / job)
         taus |= set(pd.read_csv(sweep_dir / job / "summary.csv")["drift_interval"])
     assert taus == {5, 10}
 

@@ -10,7 +10,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "mtjax"
 LAYERS = ("core", "engine", "analysis", "audit", "cli")  # lowest first
 # The modules that import by name: the lazy notebook API, and the analysis workers' tasks and
 # preloads. The names they import are string constants, which _imports counts as imports.
-BY_NAME = {"mtjax"}
+BY_NAME = {"mtjax", "mtjax.cli.workers"}
 NAMED = re.compile(r"mtjax(\.\w+)+(:\w+)?")  # a module, or "module:function"
 
 
@@ -84,6 +84,8 @@ def test_no_imports_by_string_or_path_but_of_names_the_layer_checks_see():
         text = path.read_text()
         for needle in ("import_module", "spec_from_file_location", "__import__("):
             assert needle not in text or module in BY_NAME, f"{module} uses {needle}"
+    pipeline = _imports(PACKAGE / "cli" / "pipeline.py")
+    assert "mtjax.analysis.stats" in pipeline  # a worker's task, named as a string
 
 
 def test_the_api_names_modules_that_exist():

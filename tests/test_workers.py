@@ -1,9 +1,9 @@
-"""Figures drawn in worker processes (mtjax.cli.drawing): the same files as drawn in-process, a
-dead worker's figures drawn anyway, errors raised, no fork once JAX has started, and no worker
-left behind by a killed command.
+"""The analysis in worker processes (mtjax.cli.workers): the same files and values as computed
+in-process, a dead worker's task done anyway, errors raised, workers to be had whatever threads
+the caller runs, JAX never started in them, and no worker left behind by a killed command.
 
-Each case runs in a fresh interpreter: the workers are forked only before JAX starts its threads,
-which in the test process it did long ago.
+Each case runs in a fresh interpreter, as the command line does: its workers are forked from a
+server process that the interpreter starts.
 """
 
 from __future__ import annotations
@@ -17,22 +17,20 @@ import time
 
 import pytest
 
-from mtjax.cli.drawing import PARENT_POLL_S
+from mtjax.cli.workers import COMMAND_POLL_S, Task
 
 pytestmark = pytest.mark.slow  # each case starts an interpreter that imports the command line
 
 PRELUDE = """
-import os, pickle, signal, sys
-from functools import partial
+import os, signal, sys
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from mtjax.analysis import figures as fig
-from mtjax.cli.drawing import Drawing, figure_workers
+from mtjax.cli.report import Drawing
+from mtjax.cli.workers import Task, analysis_workers
 
-out = Path(sys.argv[1])
 summary = pd.DataFrame(
     [{"experiment": "x", "rho": r, "omega": w, "mean_return": r * w, "success_rate": r}
      for r in (0.2, 0.6, 1.0) for w in (0.4, 0.8)]
@@ -48,12 +46,23 @@ def dies_in_a_worker(path, summary, parent):
 
 def fails(path, summary):
     raise ValueError("no such column")
+
+def where():
+    from jax._src import xla_bridge
+    return os.getpid(), "scipy.stats" in sys.modules, xla_bridge.backends_are_initialized()
 """
+
+
+def script_text(body: str) -> str:
+    """The prelude, then ``body`` as the script's main: a worker imports the script for the
+    functions it is handed, and must not run its main."""
+    main = textwrap.indent(textwrap.dedent(body), "    ")
+    return f"{PRELUDE}\nif __name__ == '__main__':\n    out = Path(sys.argv[1])\n{main}"
 
 
 def run_script(body: str, tmp_path) -> subprocess.CompletedProcess:
     script = tmp_path / "script.py"
-    script.write_text(PRELUDE + textwrap.dedent(body))
+    script.write_text(script_text(body))
     done = subprocess.run(
         [sys.executable, str(script), str(tmp_path)], capture_output=True, text=True, timeout=120
     )
@@ -64,7 +73,7 @@ def run_script(body: str, tmp_path) -> subprocess.CompletedProcess:
 def test_workers_draw_the_same_files_as_this_process(tmp_path):
     run_script(
         """
-        workers = figure_workers(2)
+        workers = analysis_workers(2)
         assert workers is not None
         paths = [out / "a" / f"heatmap_{i}.png" for i in range(3)]
         drawing = Drawing(paths, workers)
@@ -78,7 +87,6 @@ def test_workers_draw_the_same_files_as_this_process(tmp_path):
         here.wait()
         for p in paths:
             assert p.read_bytes() == (out / "b.png").read_bytes(), p
-        assert figure_workers() is workers  # one set of workers per process
         """,
         tmp_path,
     )
@@ -87,7 +95,7 @@ def test_workers_draw_the_same_files_as_this_process(tmp_path):
 def test_errors_are_raised_and_a_dead_workers_figures_are_drawn_here(tmp_path):
     run_script(
         """
-        workers = figure_workers(2)
+        workers = analysis_workers(2)
         failing = Drawing([out / "fails.png"], workers)
         failing.draw(out / "fails.png", fails, (summary,))
         try:
@@ -109,25 +117,43 @@ def test_errors_are_raised_and_a_dead_workers_figures_are_drawn_here(tmp_path):
     )
 
 
-def test_no_workers_are_forked_once_jax_has_started(tmp_path):
-    done = run_script(
+def test_workers_are_had_once_jax_runs_have_their_modules_and_never_start_jax(tmp_path):
+    run_script(
         """
         import jax.numpy as jnp
         jnp.zeros(3).block_until_ready()  # JAX's backends start, and their threads
-        print(figure_workers(2))
+        for _ in range(2):  # a pool per job (a multirun), each forked from the one server
+            workers = analysis_workers(2)
+            pid, stats_loaded, jax_started = Task(workers, where).result()
+            assert pid != os.getpid() and stats_loaded and not jax_started
+            workers.shutdown()
+        assert "scipy.stats" not in sys.modules  # the statistics' modules: the workers' only
+        here = Task(None, "mtjax.analysis.stats:study_stats")  # imported here, at result()
+        try:
+            here.result()
+        except TypeError:  # called, without its arguments
+            assert "scipy.stats" in sys.modules
+        else:
+            raise AssertionError("study_stats ran without its arguments")
         """,
         tmp_path,
     )
-    assert done.stdout.strip() == "None"
+
+
+def test_a_task_without_workers_runs_at_its_result_by_function_or_import_path():
+    calls = []
+    task = Task(None, calls.append, 1)
+    assert calls == []
+    assert task.result() is None and calls == [1]
+    assert Task(None, "os.path:join", "a", "b").result() == os.path.join("a", "b")
 
 
 def test_workers_leave_when_the_command_is_killed(tmp_path):
     script = tmp_path / "script.py"
     script.write_text(
-        PRELUDE
-        + textwrap.dedent(
+        script_text(
             """
-            workers = figure_workers(2)
+            workers = analysis_workers(2)
             print(*{workers.submit(os.getpid).result() for _ in range(8)}, flush=True)
             os.kill(os.getpid(), signal.SIGKILL)  # no exit handler runs, no pipe is closed
             """
@@ -139,7 +165,7 @@ def test_workers_leave_when_the_command_is_killed(tmp_path):
     assert done.returncode == -signal.SIGKILL, done.stderr[-3000:]
     pids = [int(p) for p in done.stdout.split()]
     assert pids
-    deadline = time.monotonic() + 10 * PARENT_POLL_S + 5
+    deadline = time.monotonic() + 10 * COMMAND_POLL_S + 5
     while any(alive(p) for p in pids) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not any(alive(p) for p in pids)

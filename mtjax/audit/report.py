@@ -5,26 +5,18 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from mtjax.audit.ablation import ablation_markdown
 from mtjax.audit.claims import claims_markdown, load_claims, measure_claims
 from mtjax.audit.consistency_report import consistency_markdown
-from mtjax.core.teachers import bias_profiles
-
-
-def bias_profiles_context() -> dict:
-    """Teacher reward parameters of the bias experiment, for the Pearson claim."""
-    reward = bias_profiles().reward
-    return {"profiles": {k: np.asarray(getattr(reward, k)).tolist() for k in ("goal", "step")}}
+from mtjax.audit.context import bias_profiles_context
 
 
 def audit_markdown(
     outdir: Path,
     runs: pd.DataFrame,
-    summary: pd.DataFrame,
-    stats: Mapping,
+    context: Mapping | None = None,
     n_resamples: int = 2000,
 ) -> str:
     """The audit sections of ``report.md``: claims vs measured, the rule, consistency.
@@ -32,15 +24,15 @@ def audit_markdown(
     Args:
         outdir: The run's output directory (figures of the audit go under it).
         runs: The run table (:func:`mtjax.analysis.tables.run_table`) of the paper experiment.
-        summary: The summary table (:func:`mtjax.analysis.tables.summary_table`).
-        stats: The study statistics (:func:`mtjax.analysis.stats.study_stats`).
+        context: The claims' inputs that are not runs (default
+            :func:`mtjax.audit.context.bias_profiles_context`).
         n_resamples: Bootstrap resamples per claim.
 
     Returns:
         Markdown text starting with a level-2 heading.
     """
     setup, claims = load_claims()
-    context = bias_profiles_context()
+    context = bias_profiles_context() if context is None else dict(context)
     table = measure_claims(runs, claims, context, n_resamples=n_resamples)
     parts = [
         claims_markdown(claims, table, n_resamples),

@@ -28,12 +28,10 @@ import jax
 import numpy as np
 import pandas as pd
 
-from mtjax.analysis.stats import study_stats
 from mtjax.analysis.tables import ADVISED_PREFIX, run_table, summary_table, teacher_columns
 from mtjax.cli import report
-from mtjax.cli.advising import advising_outputs
 from mtjax.cli.config import ExperimentSpec
-from mtjax.cli.drawing import Drawing
+from mtjax.cli.workers import Task
 from mtjax.engine import io
 from mtjax.engine.execute import experiment_keys
 from mtjax.engine.results import GridResult
@@ -225,14 +223,16 @@ def study_runs(frames: Sequence[pd.DataFrame]) -> pd.DataFrame:
     return runs.take(order).reset_index(drop=True)
 
 
-def study_statistics(specs: tuple[ExperimentSpec, ...], runs: pd.DataFrame) -> dict:
-    """:func:`mtjax.analysis.stats.study_stats` of every experiment, in the order of ``specs``.
+def start_statistics(
+    specs: tuple[ExperimentSpec, ...], runs: pd.DataFrame, workers: Executor | None = None
+) -> Task[dict]:
+    """Starts :func:`mtjax.analysis.stats.study_stats` of every experiment: in a worker while the
+    caller goes on, or in this process at ``result()`` (``workers=None``).
 
     Each experiment's facts (drift, teachers, their rewards) come from its spec
     (:attr:`ExperimentSpec.info`), so Cohen's d finds its baseline and Pearson its rewards.
     """
-    stats = study_stats(runs, [s.info for s in specs])
-    return {s.name: stats[s.name] for s in specs if s.name in stats}
+    return Task(workers, "mtjax.analysis.stats:study_stats", runs, [s.info for s in specs])
 
 
 def _environment() -> dict:
@@ -271,7 +271,7 @@ def run_study(
       figures: draw the figures whose data exists.
       audit: append ``mtjax.audit.report.audit_markdown`` to the report.
       advising: draw the advising study's figures and add its section to the report.
-      workers: processes that draw the figures (:func:`write_outputs`).
+      workers: processes for the analysis (:func:`write_outputs`).
 
     Returns:
       The :class:`Study` (with an empty ``summary`` and ``stats`` for a share).
@@ -398,8 +398,9 @@ def write_outputs(
       started: ``time.perf_counter()`` when the study started (the total wall time).
       write_episodes: writes ``episodes.parquet`` (a file here; a dataset for merged shares).
       extra_meta: more entries of ``meta.json``.
-      workers: processes that draw the figures while the report is written
-        (:func:`mtjax.cli.drawing.figure_workers`); None draws them here.
+      workers: processes that compute the statistics and the audit and draw the figures
+        while the report is written (:func:`mtjax.cli.workers.analysis_workers`); None: all
+        of it here.
 
     Returns:
       The :class:`Study`.
@@ -412,29 +413,35 @@ def write_outputs(
     # ``episodes``. A failed write raises at ``result()``; leaving the block waits for it.
     with ThreadPoolExecutor(1, thread_name_prefix="mtjax-parquet") as writer:
         parquet = writer.submit(write_episodes, outdir / "episodes.parquet", episodes)
+        config_file = io.write_text(outdir / "config.yaml", config_yaml)  # the audit reads it
         runs = study_runs(episodes)
         summary = summary_table(runs)
-        stats = study_statistics(specs, runs)
+        statistics = start_statistics(specs, runs, workers)
+        audited = report.start_audit(outdir, runs, workers) if audit else None
+        drawing = (
+            report.start_figures(outdir, specs, episodes, runs, summary, workers)
+            if figures
+            else report.Drawing([])
+        )
+        computed = statistics.result()
+        stats = {s.name: computed[s.name] for s in specs if s.name in computed}  # specs' order
         files = [
             io.write_csv(outdir / "runs.csv", runs),
             io.write_csv(outdir / "summary.csv", summary),
             io.write_json(outdir / "stats.json", stats),
-            io.write_text(outdir / "config.yaml", config_yaml),
+            config_file,
         ]
-        drawing = (
-            report.start_figures(outdir, specs, episodes, runs, summary, workers)
-            if figures
-            else Drawing([])
-        )
         section, drawn = ("", [])
         if advising:
+            from mtjax.cli.advising import advising_outputs  # SciPy's statistics: here only
+
             section, drawn = advising_outputs(outdir, specs, concat_episodes(episodes), runs)
         pictures = [*drawing.paths, *drawn]
         meta = _meta(name, experiments, **(extra_meta or {}))
         meta["wall_s"]["analysis"] = time.perf_counter() - start
         text = report.build_report(
             report.ReportInputs(name, outdir, specs, runs, summary, stats, meta, tuple(pictures)),
-            audit=audit,
+            audit=audited.result() if audited is not None else "",
         )
         text = f"{text}\n{section}\n" if section else text
         drawing.wait()

@@ -2,8 +2,8 @@
 
 The report is a sequence of sections, each a function ``(ReportInputs) -> str`` in
 :data:`SECTIONS`; :func:`build_report` joins them. With ``audit=True`` (``report.audit`` in the
-config, set by ``exp=paper``) it appends ``mtjax.audit.report.audit_markdown(outdir, runs, summary,
-stats)`` when that module exists.
+config, set by ``exp=paper``) it appends the audit (:func:`start_audit`,
+``mtjax.audit.report.audit_markdown``).
 """
 
 from __future__ import annotations
@@ -28,9 +28,10 @@ from mtjax.analysis.tables import (
     learning_curve,
     teacher_columns,
 )
-from mtjax.audit.report import audit_markdown
+from mtjax.audit.context import bias_profiles_context
 from mtjax.cli.config import ExperimentSpec
-from mtjax.cli.drawing import Drawing
+from mtjax.cli.workers import Task
+from mtjax.engine.io import write_with
 
 LEGEND_PARAMETERS = ("r_goal", "r_step")  # teacher rewards named in the selection figure
 
@@ -83,7 +84,7 @@ def _figure_plan(spec: ExperimentSpec, baseline: str | None) -> list[tuple[str, 
     """``(file stem, draw(path, curves, summary, runs))`` of each figure the experiment has data
     for; ``curves`` is its learning curve (with its baseline's) or None where none is needed.
     Each ``draw`` is a module-level function with its keywords bound, so it pickles (a worker
-    process may draw it, :mod:`mtjax.cli.drawing`)."""
+    process may draw it, :mod:`mtjax.cli.workers`)."""
     info, plan = spec.info, []
     name, tau = info.name, info.drift_interval
     rewards = info.selection_rewards
@@ -153,6 +154,39 @@ def _curves_wanted(
     return wanted
 
 
+Draw = Callable[..., object]  # draw(path, *data): writes one figure to path
+
+
+def _write(path: Path, draw: Draw, data: tuple) -> Path:
+    return write_with(path, lambda tmp: draw(tmp, *data))
+
+
+class Drawing:
+    """Figures being drawn: :meth:`draw` each of ``paths``, then :meth:`wait` for the files.
+
+    Args:
+      paths: every figure to be drawn, in the order :meth:`wait` returns them.
+      workers: draw in them (:func:`mtjax.cli.workers.analysis_workers`), each figure from
+        when :meth:`draw` is called; None: draw in this process, at :meth:`wait`.
+    """
+
+    def __init__(self, paths: list[Path], workers: Executor | None = None):
+        self.paths = list(paths)
+        self._workers = workers
+        self._tasks: list[Task[Path]] = []
+
+    def draw(self, path: Path, draw: Draw, data: tuple) -> None:
+        """Writes ``path`` with ``draw(path, *data)`` (atomically, through
+        :func:`mtjax.engine.io.write_with`); with workers, ``draw`` and ``data`` must pickle."""
+        self._tasks.append(Task(self._workers, _write, path, draw, data))
+
+    def wait(self) -> list[Path]:
+        """:attr:`paths`, once every figure is written; raises what drawing one raised."""
+        for task in self._tasks:
+            task.result()
+        return list(self.paths)
+
+
 def start_figures(
     outdir: Path,
     specs: tuple[ExperimentSpec, ...],
@@ -162,12 +196,12 @@ def start_figures(
     workers: Executor | None = None,
 ) -> Drawing:
     """Starts drawing ``outdir/figures/<figure>_<experiment>.png`` for every figure whose data
-    exists: in ``workers`` (:func:`mtjax.cli.drawing.figure_workers`) while the caller goes
+    exists: in ``workers`` (:func:`mtjax.cli.workers.analysis_workers`) while the caller goes
     on, or in this process when the caller waits (``workers=None``). The figures that need no
     learning curve go first, so the workers draw them while the curve is computed here.
 
     Returns:
-      The :class:`~mtjax.cli.drawing.Drawing`: its ``paths`` in experiment order at once, and
+      The :class:`Drawing`: its ``paths`` in experiment order at once, and
       ``wait()`` for the files.
     """
     infos = [s.info for s in specs]
@@ -295,14 +329,15 @@ def _files(inputs: ReportInputs) -> str:
 SECTIONS: tuple[Callable[[ReportInputs], str], ...] = (_experiments, _results, _timings, _files)
 
 
-def audit_section(inputs: ReportInputs) -> str:
-    """:func:`mtjax.audit.report.audit_markdown` of the study's runs."""
-    return audit_markdown(inputs.outdir, inputs.runs, inputs.summary, inputs.stats)
+def start_audit(outdir: Path, runs: pd.DataFrame, workers: Executor | None = None) -> Task[str]:
+    """Starts :func:`mtjax.audit.report.audit_markdown` of the study's runs: in a worker while
+    the caller goes on, or in this process at ``result()`` (``workers=None``). Its inputs from
+    the presets are computed here: workers never touch JAX."""
+    return Task(workers, "mtjax.audit.report:audit_markdown", outdir, runs, bias_profiles_context())
 
 
-def build_report(inputs: ReportInputs, audit: bool = False) -> str:
-    """The markdown of ``report.md``: every section of :data:`SECTIONS`, then the audit."""
+def build_report(inputs: ReportInputs, audit: str = "") -> str:
+    """The markdown of ``report.md``: every section of :data:`SECTIONS`, then ``audit`` (the
+    audit's sections, :func:`start_audit`)."""
     sections = [section(inputs) for section in SECTIONS]
-    if audit:
-        sections.append(audit_section(inputs))
-    return "\n\n".join(s for s in sections if s) + "\n"
+    return "\n\n".join(s for s in [*sections, audit] if s) + "\n"

@@ -37,8 +37,8 @@ from omegaconf import DictConfig, OmegaConf
 from mtjax.analysis.tables import config_labels
 from mtjax.cli import rundir
 from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
-from mtjax.cli.drawing import figure_workers
 from mtjax.cli.pipeline import Study, objective, run_study
+from mtjax.cli.workers import analysis_workers
 from mtjax.core.errors import DirectoryInUse, StorageError
 from mtjax.engine import interrupt
 from mtjax.engine.compile_cache import use_compile_cache
@@ -60,7 +60,7 @@ def run(
       outdir: where the outputs go.
       overrides: the overrides ``cfg`` was composed with; a composite experiment composes each
         part with them.
-      workers: processes that draw the figures (:func:`mtjax.cli.drawing.figure_workers`).
+      workers: processes for the analysis (:func:`mtjax.cli.workers.analysis_workers`).
 
     Returns:
       The :class:`mtjax.cli.pipeline.Study`.
@@ -158,12 +158,12 @@ def main(cfg: DictConfig) -> float | None:
     Returns:
       ``report.objective`` of the study (None for one shard of a grid), for optimiser sweeps.
     """
-    workers = figure_workers() if cfg.report.figures else None  # before JAX starts its threads
     use_cpu_cores()
     whole_loops()
     use_compile_cache(cfg.runs.compile_cache)
     hc = HydraConfig.get()
     outdir = hc.runtime.output_dir
+    workers = analysis_workers()  # forked from their server when there is work for them
     try:
         with interrupt.stop_between_chunks():
             study = run(cfg, outdir, list(hc.overrides.task), workers)
@@ -180,8 +180,9 @@ def main(cfg: DictConfig) -> float | None:
         if hc.mode == RunMode.MULTIRUN:
             raise  # Hydra records the job as failed and goes on with the others
         sys.exit(1 if isinstance(err, StorageError | DirectoryInUse) else 2)
-    if workers is not None:  # idle now, they leave at once; then nothing waits at exit (leave)
-        workers.shutdown(wait=True)
+    finally:
+        if workers is not None:  # idle by now: they leave at once, and nothing waits at exit
+            workers.shutdown(wait=True, cancel_futures=True)
     print(summary_text(study))
     if study.summary.empty:
         return None
@@ -191,7 +192,7 @@ def main(cfg: DictConfig) -> float | None:
 def leave() -> None:
     """Ends the process at once once the command is done, everything it wrote flushed: the
     interpreter's teardown (freeing the study's frames and arrays object by object, JAX's
-    backend, the figure workers' pool) took 0.7-1.1 s here after a paper run. The figure
+    backend, the analysis workers' pool) took 0.7-1.1 s here after a paper run. The
     workers leave by themselves when this process is gone. Returns instead, leaving the exit
     to Python, while a thread other than this one is still running."""
     if any(

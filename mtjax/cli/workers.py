@@ -1,51 +1,88 @@
-"""Figures drawn in worker processes while the rest of a study's outputs are written.
+"""The command line's analysis in worker processes: statistics, the audit and figures, computed
+while the rest of a study's outputs are written.
 
-matplotlib holds the GIL while it draws, so threads draw one figure at a time; processes draw
-several at once. The command line forks its workers when it starts (:func:`figure_workers`),
-before JAX has started a thread (a fork while other threads hold locks can deadlock the child),
-so they begin with every module the command has imported and take milliseconds to start. They
+Statistics and figures are mostly Python, which holds the GIL, so threads would take turns;
+processes work side by side. The workers are forked from a server process (``multiprocessing``'s
+``forkserver``) that imports their modules (:data:`WORK_MODULES`: SciPy's statistics,
+statsmodels, matplotlib, the audit) once. ``python -m mtjax.sweep`` starts it before it imports
+anything else (:func:`start_server`), so those imports run on another core beside the command's
+own start, and the command's process never loads them: about a second of its start, on one
+core, and each worker then starts in milliseconds. The server is a fresh interpreter, not a fork
+of the command, so workers can be had whatever threads the command runs (JAX's included). They
 never touch JAX. They ignore SIGINT and SIGTERM: the command decides how to stop, and the
-workers leave when it does, however it ends. A figure drawn by a worker is the same file, byte
-for byte, as one drawn in the command's own process, since the same code draws it; a worker
-that dies (killed, out of memory) leaves its figures to be drawn in the command's process.
+workers leave when it does, however it ends. They run at a lower priority than the command,
+whose engine and host thread go first.
+
+Work handed to them is a :class:`Task`: its result is the same, byte for byte, as computed in
+the command's own process, since the same code computes it, and a worker that dies (killed, out
+of memory) leaves its task to be done in the command's process.
+
+This module imports nothing outside the standard library, so that the command line can start
+the server before anything else.
 """
 
 from __future__ import annotations
 
 import contextlib
+import importlib
 import multiprocessing
+import multiprocessing.forkserver
 import os
+import select
 import signal
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from pathlib import Path
+from functools import partial
+from typing import Generic, TypeVar
 
-from mtjax.engine.io import write_with
+MAX_WORKERS = 4  # a study has a handful of figures and two statistics tasks
+COMMAND_POLL_S = 0.5  # without pidfds: how often a worker asks if the command is there
+WORK_MODULES = ("mtjax.cli.report", "mtjax.analysis.stats", "mtjax.audit.report")
+NICENESS = 10  # the workers' priority below the command's
 
-MAX_WORKERS = 4  # a study has a handful of figures: more workers would mostly idle
-PARENT_POLL_S = 0.5  # how often a worker checks that the command is still there
-
-_workers: Executor | None | bool = False  # False: not asked for yet in this process
+T = TypeVar("T")
 
 
-def figure_workers(n: int | None = None) -> Executor | None:
-    """This process's figure workers, forked at the first call and kept for its life.
+def start_server(modules: Sequence[str] = WORK_MODULES) -> bool:
+    """Starts the process the workers are forked from, once per process, without waiting for
+    it: it imports ``modules`` meanwhile (``modules`` is ignored once the server runs).
+
+    Returns:
+      Whether there is a server: False without ``forkserver`` (Windows), or in a daemonic
+      process, which may not have children.
+    """
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return False
+    if multiprocessing.current_process().daemon:
+        return False
+    multiprocessing.forkserver.set_forkserver_preload(list(modules))
+    multiprocessing.forkserver.ensure_running()
+    return True
+
+
+def analysis_workers(n: int | None = None) -> Executor | None:
+    """A pool of ``n`` workers forked from the server (:func:`start_server`, started here if it
+    is not yet), each when the pool first has work for it. Shut it down when done.
 
     Args:
       n: how many (default: the CPUs this process may use, at most :data:`MAX_WORKERS`).
 
     Returns:
-      The workers; None where they would not help or could not be forked safely: fewer than
-      two of them, no ``fork`` on this platform, a daemonic process, threads already running
-      (JAX's start with its backends, at the first computation), or no process to be had.
+      The pool; None where workers would not help or cannot be had: fewer than two, no
+      ``forkserver``, a daemonic process, or no process to be had (a limit).
     """
-    global _workers
-    if _workers is False:
-        _workers = _fork(_cpus() if n is None else n)
-    return _workers
+    n = _cpus() if n is None else n
+    if n < 2 or not start_server():
+        return None
+    context = multiprocessing.get_context("forkserver")
+    try:
+        start = partial(_start_worker, os.getpid())
+        return ProcessPoolExecutor(n, mp_context=context, initializer=start)
+    except OSError:  # no processes to be had: work here
+        return None
 
 
 def _cpus() -> int:
@@ -53,91 +90,70 @@ def _cpus() -> int:
     return min(MAX_WORKERS, len(available) if available else os.cpu_count() or 1)
 
 
-def _fork(n: int) -> Executor | None:
-    if n < 2 or "fork" not in multiprocessing.get_all_start_methods():
-        return None
-    if multiprocessing.current_process().daemon:  # a daemonic process may not have children
-        return None
-    if threading.active_count() > 1 or _jax_started():
-        return None
-    context = multiprocessing.get_context("fork")
-    workers = ProcessPoolExecutor(n, mp_context=context, initializer=_start_worker)
-    try:
-        workers.submit(int).result()  # forks every worker now, before the executor's thread
-    except (OSError, BrokenProcessPool):  # no processes to be had (a limit): draw here
-        workers.shutdown(wait=False)
-        return None
-    return workers
-
-
-def _jax_started() -> bool:
-    """Whether JAX has started its backends (and with them its threads, which Python's
-    ``threading`` does not see)."""
-    try:
-        from jax._src import xla_bridge
-
-        return xla_bridge.backends_are_initialized()
-    except (ImportError, AttributeError):  # a JAX without it: take it as started
-        return True
-
-
-def _start_worker() -> None:
-    """A worker ignores SIGINT and SIGTERM and leaves within a second of the command, however
-    the command ended (even SIGKILL, which closes no pipe a worker would notice)."""
+def _start_worker(command: int) -> None:
+    """A worker ignores SIGINT and SIGTERM, runs below the command's priority, and leaves once
+    the command (process ``command``) has ended, however it ended (even SIGKILL, which closes
+    no pipe a worker would notice)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    parent = os.getppid()
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(PARENT_POLL_S)
-        os._exit(0)
-
-    threading.Thread(target=watch, name="mtjax-parent-watch", daemon=True).start()
+    with contextlib.suppress(OSError):  # not allowed here: the same work, at its priority
+        os.nice(NICENESS)
+    threading.Thread(target=_leave_with, args=(command,), name="mtjax-watch", daemon=True).start()
 
 
-Draw = Callable[..., object]  # draw(path, *data): writes one figure to path
+def _leave_with(pid: int) -> None:
+    """Ends this process once process ``pid`` has ended. Not its parent's end: the server
+    lives as long as any of its workers (each holds its liveness pipe)."""
+    try:
+        handle = os.pidfd_open(pid)  # readable once the process has ended
+    except (AttributeError, OSError):  # no pidfds (not Linux), or it has ended: ask
+        while _alive(pid):
+            time.sleep(COMMAND_POLL_S)
+    else:
+        select.select([handle], [], [])
+    os._exit(0)
 
 
-def _write(path: Path, draw: Draw, data: tuple) -> Path:
-    return write_with(path, lambda tmp: draw(tmp, *data))
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it is there, another user's
+        pass
+    return True
 
 
-class Drawing:
-    """Figures being drawn: :meth:`draw` each of ``paths``, then :meth:`wait` for the files.
+def _call(target: str, *args):
+    module, name = target.split(":")
+    return getattr(importlib.import_module(module), name)(*args)
+
+
+class Task(Generic[T]):
+    """``fn(*args)``, in a worker from now on, while the caller goes on.
 
     Args:
-      paths: every figure to be drawn, in the order :meth:`wait` returns them.
-      workers: draw in them, each figure from when :meth:`draw` is called; None: draw in this
-        process, at :meth:`wait`.
+      workers: the workers (:func:`analysis_workers`); None: ``fn`` runs in this process, at
+        :meth:`result`. With workers, ``fn`` and ``args`` must pickle.
+      fn: a function, or its import path (``"module:function"``), imported where it runs: a
+        worker has its module already (:data:`WORK_MODULES`), and this process need not
+        import it.
     """
 
-    def __init__(self, paths: list[Path], workers: Executor | None = None):
-        self.paths = list(paths)
-        self._workers = workers
-        self._jobs: list[tuple[Path, Draw, tuple, Future | None]] = []
+    def __init__(self, workers: Executor | None, fn: Callable[..., T] | str, *args):
+        self._call = (_call, (fn, *args)) if isinstance(fn, str) else (fn, args)
+        self._future: Future | None = None
+        with contextlib.suppress(BrokenProcessPool):  # a worker died earlier: done here
+            if workers is not None:
+                self._future = workers.submit(self._call[0], *self._call[1])
 
-    def draw(self, path: Path, draw: Draw, data: tuple) -> None:
-        """Writes ``path`` with ``draw(path, *data)`` (atomically, through
-        :func:`mtjax.engine.io.write_with`); with workers, ``draw`` and ``data`` must pickle."""
-        future = None
-        with contextlib.suppress(BrokenProcessPool):  # a worker died earlier: drawn here
-            if self._workers is not None:
-                future = self._workers.submit(_write, path, draw, data)
-        self._jobs.append((path, draw, data, future))
-
-    def wait(self) -> list[Path]:
-        """:attr:`paths`, once every figure is written; raises what drawing one raised."""
-        for job in self._jobs:
-            self._finish(*job)
-        return list(self.paths)
-
-    @staticmethod
-    def _finish(path: Path, draw: Draw, data: tuple, future: Future | None) -> None:
-        if future is not None:
+    def result(self) -> T:
+        """What ``fn`` returned; raises what it raised. Where the worker died, ``fn`` runs
+        here."""
+        if self._future is not None:
             try:
-                future.result()
-                return
-            except BrokenProcessPool:  # the worker died: draw it here
+                return self._future.result()
+            except BrokenProcessPool:
                 pass
-        _write(path, draw, data)
+        fn, args = self._call
+        return fn(*args)
