@@ -5,9 +5,13 @@ Before it imports the command line, it starts the server its analysis workers ar
 """
 
 if __name__ == "__main__":
-    from mtjax.cli.workers import start_server
+    import contextlib
 
-    start_server()
+    from mtjax.cli.workers import ConfigError, start_server, worker_count
+
+    with contextlib.suppress(ConfigError):  # a bad value is named once the command runs
+        if worker_count() >= 2:
+            start_server()
     from mtjax.cli.sweep import leave, main
 
     main()

@@ -29,6 +29,10 @@ SCRATCH.mkdir(mode=0o700, parents=True, exist_ok=True)
 os.environ["JAX_COMPILATION_CACHE_DIR"] = str(SCRATCH / "xla")
 os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"  # the suite's programs are small
 os.environ["MPLCONFIGDIR"] = str(SCRATCH / "matplotlib")
+# Command-line runs in subprocesses do their analysis in their own process: with every core
+# busy running tests, a server importing the analysis for each run would only cost time. The
+# tests of the workers, and the command-line runs that exercise them, ask for two.
+os.environ.setdefault("MTJAX_ANALYSIS_WORKERS", "0")
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

@@ -109,7 +109,7 @@ def test_mechanism_scores_and_advice_of_a_tiny_run(tmp_path: Path):
 
 
 def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    env = {**os.environ, "PYTHONWARNINGS": "ignore", "MTJAX_ANALYSIS_WORKERS": "2"}  # the audit
     cmd = [sys.executable, "-m", "mtjax.sweep", *args]
     return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env, timeout=600)
 

@@ -302,7 +302,7 @@ def test_the_compile_cache_is_filled_then_read_and_changes_no_result(tmp_path):
 def test_multirun_writes_one_result_set_per_drift_interval_with_its_figures(tmp_path):
     sweep_dir = tmp_path / "multi"
     args = ["-m", "+exp=drift", "env.drift_interval=5,10", *TINY]
-    done = cli(*args, f"hydra.sweep.dir={sweep_dir}", cwd=tmp_path)
+    done = cli(*args, f"hydra.sweep.dir={sweep_dir}", cwd=tmp_path, MTJAX_ANALYSIS_WORKERS="2")
     assert done.returncode == 0, done.stderr[-3000:]
     taus = set()
     for job in ("0", "1"):  # the second job in the same process, its analysis workers anew

@@ -79,8 +79,8 @@ def test_an_unknown_experiment_lists_the_known_ones():
         assert known in str(err.value)
 
 
-def cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+def cli(*args: str, timeout: float = 300, **env_vars: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONWARNINGS": "ignore", **env_vars}
     cmd = [sys.executable, "-m", "mtjax.sweep", *args]
     return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout)
 
@@ -94,6 +94,10 @@ def test_user_errors_exit_non_zero_without_traceback_unless_debug(tmp_path):
     assert "Traceback" not in plain.stderr
     debug = cli(*args, "debug=true")
     assert debug.returncode != 0 and "Traceback" in debug.stderr
+    workers = cli("+exp=drift", f"hydra.run.dir={tmp_path}", MTJAX_ANALYSIS_WORKERS="two")
+    assert workers.returncode == 2
+    assert workers.stderr.startswith("mtjax: error: MTJAX_ANALYSIS_WORKERS = 'two' is not allowed")
+    assert "Traceback" not in workers.stderr
 
 
 SMALL = [

@@ -17,9 +17,9 @@ import time
 
 import pytest
 
-from mtjax.cli.workers import COMMAND_POLL_S, Task
+from mtjax.cli.workers import COMMAND_POLL_S, WORKERS_ENV, ConfigError, Task, worker_count
 
-pytestmark = pytest.mark.slow  # each case starts an interpreter that imports the command line
+slow = pytest.mark.slow  # the case starts an interpreter that imports the command line
 
 PRELUDE = """
 import os, signal, sys
@@ -70,6 +70,7 @@ def run_script(body: str, tmp_path) -> subprocess.CompletedProcess:
     return done
 
 
+@slow
 def test_workers_draw_the_same_files_as_this_process(tmp_path):
     run_script(
         """
@@ -92,6 +93,7 @@ def test_workers_draw_the_same_files_as_this_process(tmp_path):
     )
 
 
+@slow
 def test_errors_are_raised_and_a_dead_workers_figures_are_drawn_here(tmp_path):
     run_script(
         """
@@ -117,6 +119,7 @@ def test_errors_are_raised_and_a_dead_workers_figures_are_drawn_here(tmp_path):
     )
 
 
+@slow
 def test_workers_are_had_once_jax_runs_have_their_modules_and_never_start_jax(tmp_path):
     run_script(
         """
@@ -148,6 +151,19 @@ def test_a_task_without_workers_runs_at_its_result_by_function_or_import_path():
     assert Task(None, "os.path:join", "a", "b").result() == os.path.join("a", "b")
 
 
+@slow
+def test_the_worker_count_comes_from_the_environment_and_a_bad_one_is_named(monkeypatch):
+    monkeypatch.setenv(WORKERS_ENV, "3")
+    assert worker_count() == 3
+    monkeypatch.setenv(WORKERS_ENV, "")
+    assert 1 <= worker_count() <= 4  # the CPUs this process may use, at most MAX_WORKERS
+    for bad in ("two", "-1", "1.5"):
+        monkeypatch.setenv(WORKERS_ENV, bad)
+        with pytest.raises(ConfigError, match=WORKERS_ENV):
+            worker_count()
+
+
+@slow
 def test_workers_leave_when_the_command_is_killed(tmp_path):
     script = tmp_path / "script.py"
     script.write_text(

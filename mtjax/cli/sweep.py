@@ -163,8 +163,9 @@ def main(cfg: DictConfig) -> float | None:
     use_compile_cache(cfg.runs.compile_cache)
     hc = HydraConfig.get()
     outdir = hc.runtime.output_dir
-    workers = analysis_workers()  # forked from their server when there is work for them
+    workers = None
     try:
+        workers = analysis_workers()  # forked from their server when there is work for them
         with interrupt.stop_between_chunks():
             study = run(cfg, outdir, list(hc.overrides.task), workers)
     except KeyboardInterrupt as err:  # mtjax.core.errors.Interrupted, or a Ctrl-C outside a grid

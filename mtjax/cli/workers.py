@@ -17,8 +17,12 @@ Work handed to them is a :class:`Task`: its result is the same, byte for byte, a
 the command's own process, since the same code computes it, and a worker that dies (killed, out
 of memory) leaves its task to be done in the command's process.
 
-This module imports nothing outside the standard library, so that the command line can start
-the server before anything else.
+How many workers: ``$MTJAX_ANALYSIS_WORKERS`` (:func:`worker_count`); 0 or 1 keeps the analysis
+in the command's own process and starts no server, which suits a machine where every core is
+taken already (the test suite, a login node).
+
+This module imports nothing outside the standard library (``mtjax.core.errors`` is plain
+Python), so that the command line can start the server before anything else.
 """
 
 from __future__ import annotations
@@ -38,12 +42,35 @@ from concurrent.futures.process import BrokenProcessPool
 from functools import partial
 from typing import Generic, TypeVar
 
+from mtjax.core.errors import ConfigError
+
 MAX_WORKERS = 4  # a study has a handful of figures and two statistics tasks
 COMMAND_POLL_S = 0.5  # without pidfds: how often a worker asks if the command is there
 WORK_MODULES = ("mtjax.cli.report", "mtjax.analysis.stats", "mtjax.audit.report")
 NICENESS = 10  # the workers' priority below the command's
+WORKERS_ENV = "MTJAX_ANALYSIS_WORKERS"
 
 T = TypeVar("T")
+
+
+def worker_count() -> int:
+    """How many analysis workers the command line uses: ``$MTJAX_ANALYSIS_WORKERS``, else the
+    CPUs this process may use, at most :data:`MAX_WORKERS`.
+
+    Raises:
+      ConfigError: naming the variable, for anything but a whole number, 0 or more.
+    """
+    value = os.environ.get(WORKERS_ENV, "").strip()
+    if not value:
+        return _cpus()
+    if not value.isdigit():
+        raise ConfigError(
+            WORKERS_ENV,
+            value,
+            "a whole number of analysis workers, 0 or more (0 or 1: none, the analysis runs in "
+            "the command's own process)",
+        )
+    return int(value)
 
 
 def start_server(modules: Sequence[str] = WORK_MODULES) -> bool:
@@ -59,7 +86,10 @@ def start_server(modules: Sequence[str] = WORK_MODULES) -> bool:
     if multiprocessing.current_process().daemon:
         return False
     multiprocessing.forkserver.set_forkserver_preload(list(modules))
-    multiprocessing.forkserver.ensure_running()
+    try:
+        multiprocessing.forkserver.ensure_running()
+    except OSError:  # no process to be had (a limit): work here
+        return False
     return True
 
 
@@ -68,13 +98,13 @@ def analysis_workers(n: int | None = None) -> Executor | None:
     is not yet), each when the pool first has work for it. Shut it down when done.
 
     Args:
-      n: how many (default: the CPUs this process may use, at most :data:`MAX_WORKERS`).
+      n: how many (default: :func:`worker_count`).
 
     Returns:
       The pool; None where workers would not help or cannot be had: fewer than two, no
       ``forkserver``, a daemonic process, or no process to be had (a limit).
     """
-    n = _cpus() if n is None else n
+    n = worker_count() if n is None else n
     if n < 2 or not start_server():
         return None
     context = multiprocessing.get_context("forkserver")
