@@ -7,7 +7,8 @@ Before it imports the command line, it starts the server its analysis workers ar
 if __name__ == "__main__":
     import contextlib
 
-    from mtjax.cli.workers import ConfigError, start_server, worker_count
+    from mtjax.cli.workers import start_server, worker_count
+    from mtjax.core.errors import ConfigError
 
     with contextlib.suppress(ConfigError):  # a bad value is named once the command runs
         if worker_count() >= 2:

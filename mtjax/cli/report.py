@@ -1,9 +1,10 @@
 """The study's figures and ``report.md``: summary tables, key statistics and figures, linked.
 
 The report is a sequence of sections, each a function ``(ReportInputs) -> str`` in
-:data:`SECTIONS`; :func:`build_report` joins them. With ``audit=True`` (``report.audit`` in the
-config, set by ``exp=paper``) it appends the audit (:func:`start_audit`,
-``mtjax.audit.report.audit_markdown``).
+:data:`SECTIONS`; :func:`build_report` joins them and ends with the audit's sections when it is
+given them (:func:`start_audit`, for ``report.audit`` in the config, set by ``exp=paper``). The
+figures (:func:`start_figures`) and the audit are worked out in the command line's workers
+(:mod:`mtjax.cli.workers`) while the rest is written.
 """
 
 from __future__ import annotations

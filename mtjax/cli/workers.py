@@ -17,6 +17,10 @@ Work handed to them is a :class:`Task`: its result is the same, byte for byte, a
 the command's own process, since the same code computes it, and a worker that dies (killed, out
 of memory) leaves its task to be done in the command's process.
 
+A worker imports the caller's main module, as any ``forkserver`` or ``spawn`` child does: a
+script that hands work to them keeps its own work under ``if __name__ == "__main__":``
+(``python -m mtjax.sweep`` and notebooks need nothing).
+
 How many workers: ``$MTJAX_ANALYSIS_WORKERS`` (:func:`worker_count`); 0 or 1 keeps the analysis
 in the command's own process and starts no server, which suits a machine where every core is
 taken already (the test suite, a login node).
