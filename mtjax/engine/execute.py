@@ -253,9 +253,11 @@ def _advance(
     return local(state, tables, params, teachers, lookup)
 
 
-@functools.partial(jax.jit, static_argnames=("n_teachers",))
 def _init(params: RunParams, n_teachers: int) -> RunState:
-    return jax.vmap(lambda p: init_state(p, n_teachers))(params)
+    """Every run's :func:`init_state` (zeros), made on the host from its shapes: no program to
+    compile or load for it (one per experiment, ~0.1 s each even from the compile cache)."""
+    shapes = jax.eval_shape(jax.vmap(lambda p: init_state(p, n_teachers)), params)
+    return jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
 
 
 class Layout(NamedTuple):
