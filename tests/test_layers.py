@@ -90,4 +90,4 @@ def test_no_imports_by_string_or_path_but_of_names_the_layer_checks_see():
 
 def test_the_api_names_modules_that_exist():
     mods = _modules()
-    assert {t for t in _imports(PACKAGE / "__init__.py")} <= set(mods)
+    assert set(_imports(PACKAGE / "__init__.py")) <= set(mods)

@@ -106,16 +106,16 @@ def _grid_args(spec: ExperimentSpec, teachers) -> dict:
 def compile_experiment(spec: ExperimentSpec) -> None:
     """Trains the experiment's shared teachers and compiles (or loads) its step loops without
     running them (:func:`mtjax.engine.study.compile_ahead`): :func:`run_study` does so for the
-    next experiment while one runs, and :func:`run_experiment` then starts at once.
+    next experiment while one runs, and :func:`run_grid_of` then starts at once.
 
-    Best effort: a sharded spec is skipped, and an error is left for :func:`run_experiment` to
+    Best effort: a sharded spec is skipped, and an error is left for :func:`run_grid_of` to
     raise where it would have.
     """
     if spec.sharded:
         return
     try:
         compile_ahead(spec.base, spec.axes, **_grid_args(spec, _shared_teachers(spec)))
-    except Exception as err:  # noqa: BLE001  run_experiment meets it again and raises it
+    except Exception as err:  # noqa: BLE001  run_grid_of meets it again and raises it
         log.debug("%s: not compiled ahead: %s", spec.name, err)
 
 

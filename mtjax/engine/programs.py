@@ -193,9 +193,9 @@ def _tree(treedef) -> str:
 
 
 def _leaf(x) -> str:
-    aval = jax.typeof(x)
-    sharding = getattr(x, "sharding", None) if getattr(x, "committed", False) else None
-    return f"{aval.str_short()}:{getattr(aval, 'weak_type', False)}:{sharding}"
+    """A leaf in the key: what its export sees of it (:func:`_spec`)."""
+    spec = _spec(x)
+    return f"{spec.shape}:{spec.dtype}:{spec.weak_type}:{spec.sharding}"
 
 
 def program_key(fn: Callable, args: tuple, static: dict) -> str:
