@@ -1,4 +1,4 @@
-"""Each figure draws the data it is given (read back from its artists); the config picker's rule."""
+"""Each figure draws the data it is given (read back from its artists)."""
 
 import numpy as np
 import pandas as pd
@@ -6,7 +6,12 @@ import pytest
 from matplotlib.image import imread
 
 from mtjax.analysis import figures
-from mtjax.analysis.tables import learning_curve, run_table, summary_table
+from mtjax.analysis.tables import (
+    learning_curve,
+    pick_best_medium_worst,
+    run_table,
+    summary_table,
+)
 
 N_SEEDS, N_EPISODES = 3, 30
 
@@ -119,7 +124,7 @@ def test_baseline_curve_draws_the_learning_curve_and_the_drift_events(tables):
 
 def test_trajectories_draw_each_chosen_configuration_and_the_baseline(tables):
     _, summary, curves = tables
-    configs = figures.pick_best_medium_worst(summary, "drift")
+    configs = pick_best_medium_worst(summary, "drift")
     fig = figures.trajectories(curves, None, configs, 10, window=5, zoom=25, experiment="drift")
     whole, first = fig.axes[:2]
     drift = _of(curves, "drift")
@@ -153,25 +158,3 @@ def test_a_path_writes_the_figure_as_a_png(tables, tmp_path):
     assert path == tmp_path / "a" / "heat.png"
     image = imread(path)
     assert image.shape[:2] == (round(5.6 * figures.DPI), round(6.5 * figures.DPI))
-
-
-def test_pick_best_medium_worst_rule():
-    summary = pd.DataFrame(
-        {
-            "experiment": "drift",
-            "rho": [0.2, 0.4, 0.6, 0.4, 0.8, 1.0, 1.0],
-            "omega": [0.2, 0.4, 0.6, 0.6, 0.8, 0.4, 1.0],
-            "mean_return": [-15.0, -5.0, -10.0, 1.0, 4.0, -2.0, 9.0],  # median −2
-        }
-    )
-    picked = figures.pick_best_medium_worst(summary)
-    assert picked["best"] == {"rho": 1.0, "omega": 1.0}
-    assert picked["worst"] == {"rho": 0.2, "omega": 0.2}
-    assert picked["medium"] == {"rho": 0.6, "omega": 0.6}  # the preferred configuration
-    assert type(picked["best"]["rho"]) is float
-    median_rule = figures.pick_best_medium_worst(summary, medium={})
-    assert median_rule["medium"] == {"rho": 1.0, "omega": 0.4}
-    one = figures.pick_best_medium_worst(summary.iloc[[3]])
-    assert one["best"] == one["medium"] == one["worst"] == {"rho": 0.4, "omega": 0.6}
-    with pytest.raises(ValueError):
-        figures.pick_best_medium_worst(summary, experiment="bias")

@@ -10,6 +10,7 @@ from mtjax.analysis.tables import (
     config_labels,
     learning_curve,
     moving_average,
+    pick_best_medium_worst,
     recovery_episodes,
     run_table,
     selection_diversity,
@@ -272,3 +273,25 @@ def test_recovery_of_runs_of_different_lengths_and_drift_intervals(episodes):
     assert got == recovery_episodes(np.isin(np.arange(25), list(SUCCESS[0][0])), 5)
     others = runs[runs["omega"] != 0.5].set_index(["experiment", "rho", "omega", "seed"])
     pd.testing.assert_frame_equal(others, run_table(episodes).set_index(others.index.names))
+
+
+def test_pick_best_medium_worst_rule():
+    summary = pd.DataFrame(
+        {
+            "experiment": "drift",
+            "rho": [0.2, 0.4, 0.6, 0.4, 0.8, 1.0, 1.0],
+            "omega": [0.2, 0.4, 0.6, 0.6, 0.8, 0.4, 1.0],
+            "mean_return": [-15.0, -5.0, -10.0, 1.0, 4.0, -2.0, 9.0],  # median −2
+        }
+    )
+    picked = pick_best_medium_worst(summary)
+    assert picked["best"] == {"rho": 1.0, "omega": 1.0}
+    assert picked["worst"] == {"rho": 0.2, "omega": 0.2}
+    assert picked["medium"] == {"rho": 0.6, "omega": 0.6}  # the preferred configuration
+    assert type(picked["best"]["rho"]) is float
+    median_rule = pick_best_medium_worst(summary, medium={})
+    assert median_rule["medium"] == {"rho": 1.0, "omega": 0.4}
+    one = pick_best_medium_worst(summary.iloc[[3]])
+    assert one["best"] == one["medium"] == one["worst"] == {"rho": 0.4, "omega": 0.6}
+    with pytest.raises(ValueError):
+        pick_best_medium_worst(summary, experiment="bias")

@@ -1,6 +1,7 @@
 """The analysis in worker processes (mtjax.cli.workers): the same files and values as computed
 in-process, a dead worker's task done anyway, errors raised, workers to be had whatever threads
-the caller runs, JAX never started in them, and no worker left behind by a killed command.
+the caller runs, JAX never started in them, their modules never loaded by the command line's
+own process, and no worker left behind by a killed command.
 
 Each case runs in a fresh interpreter, as the command line does: its workers are forked from a
 server process that the interpreter starts.
@@ -141,6 +142,17 @@ def test_workers_are_had_once_jax_runs_have_their_modules_and_never_start_jax(tm
         """,
         tmp_path,
     )
+
+
+@slow
+def test_the_command_lines_own_process_loads_none_of_the_workers_modules():
+    script = (
+        "import sys; import mtjax.cli.sweep\n"
+        "heavy = sorted({'matplotlib', 'scipy.stats', 'statsmodels'} & set(sys.modules))\n"
+        "assert not heavy, heavy"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
 
 
 def test_a_task_without_workers_runs_at_its_result_by_function_or_import_path():

@@ -21,6 +21,8 @@ from matplotlib.lines import Line2D
 from mtjax.analysis.tables import (
     DEFAULT_KEYS,
     config_labels,
+    experiment_rows,
+    matches,
     moving_average,
     t_half_width,
     teacher_columns,
@@ -50,19 +52,6 @@ def _save(fig: Figure, path: str | Path | None) -> Path | Figure:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI)
     return path
-
-
-def _of(df: pd.DataFrame, experiment: str) -> pd.DataFrame:
-    return df[df["experiment"] == experiment] if "experiment" in df else df
-
-
-def matches(df: pd.DataFrame, config: Mapping[str, object]) -> pd.Series:
-    """Rows whose key columns equal ``config`` (floats compared with a tolerance)."""
-    mask = pd.Series(True, index=df.index)
-    for key, value in ((k, v) for k, v in config.items() if k in df):
-        numeric = isinstance(value, (int, float, np.number)) and df[key].dtype.kind in "iuf"
-        mask &= np.isclose(df[key].astype(float), value) if numeric else df[key] == value
-    return mask
 
 
 def _config_text(config: Mapping[str, object]) -> str:
@@ -151,7 +140,7 @@ def selection_distribution(
     Returns:
         The path written.
     """
-    df = _of(data, experiment)
+    df = experiment_rows(data, experiment)
     counts = df[teacher_columns(df)].sum().to_numpy(dtype=float)
     total = counts.sum()
     shares = 100 * counts / total if total > 0 else np.zeros_like(counts)
@@ -197,7 +186,7 @@ def baseline_curve(
     Returns:
         The path written.
     """
-    rows = _of(curves, experiment)
+    rows = experiment_rows(curves, experiment)
     curve = _curve(rows)
     n_seeds = int(rows["n_seeds"].max()) if len(rows) else 0
     label = f"mean of {n_seeds} seeds" + (", 95% CI" if window <= 1 else "")
@@ -231,7 +220,8 @@ def heatmap(
     Raises:
         ValueError: If the experiment has no (ρ, ω) rows.
     """
-    grid = _of(summary, experiment).pivot_table(index="rho", columns="omega", values="mean_return")
+    rows = experiment_rows(summary, experiment)
+    grid = rows.pivot_table(index="rho", columns="omega", values="mean_return")
     z = grid.to_numpy(dtype=float)
     if not np.isfinite(z).any():
         raise ValueError(f"no mean returns of experiment {experiment!r}")
@@ -273,7 +263,7 @@ def trajectories(
     Args:
         curves: Output of :func:`mtjax.analysis.tables.learning_curve` (unsmoothed).
         path: PNG to write (None: return the Figure instead).
-        configs: Role to key values, e.g. from :func:`pick_best_medium_worst`.
+        configs: Role to key values, e.g. from :func:`mtjax.analysis.tables.pick_best_medium_worst`.
         drift_interval: τ, for marking drift events in the zoom (``None``: no marks).
         window: Moving-average window of the whole-run panel.
         zoom: Number of first episodes shown as given (with CI and drift events) on the right.
@@ -283,7 +273,7 @@ def trajectories(
     Returns:
         The path written.
     """
-    exp, base = _of(curves, experiment), _of(curves, baseline)
+    exp, base = experiment_rows(curves, experiment), experiment_rows(curves, baseline)
     lines = [
         (f"{role} ({_config_text(c)})", _curve(exp, matches(exp, c)), ROLE_COLOURS.get(role), "-")
         for role, c in configs.items()
@@ -327,7 +317,7 @@ def sigma_sweep(
     Returns:
         The path written.
     """
-    df = _of(summary, experiment).sort_values("sigma")
+    df = experiment_rows(summary, experiment).sort_values("sigma")
     groups = config_labels(df, [k for k in keys if k != "sigma"])
     fig, (ret, succ) = _figure(ncols=2, size=(11.0, 4.4))
     panels = (
@@ -455,48 +445,3 @@ def sweep_curves(summary: pd.DataFrame, path: str | Path, key: str) -> Path:
     bands = f"95% CI over runs{' (intervals cut off)' if cut else ''}"
     fig.suptitle(f"{n_jobs} jobs of a sweep over {key}: mean over runs, {bands}")
     return _save(fig, path)
-
-
-def pick_best_medium_worst(
-    summary: pd.DataFrame,
-    experiment: str = "drift",
-    keys: Sequence[str] = DEFAULT_KEYS,
-    medium: Mapping[str, float] | None = None,
-) -> dict[str, dict]:
-    """Best, a medium and the worst configuration of an experiment, by mean return.
-
-    Best has the highest ``mean_return`` and worst the lowest. Medium is the configuration
-    matching ``medium`` (default ρ = ω = 0.6, the paper's choice) if the experiment has it,
-    otherwise the one closest to the median of the mean returns among the rest (ties: first).
-
-    Args:
-        summary: Output of :func:`mtjax.analysis.tables.summary_table`.
-        experiment: Experiment to choose from.
-        keys: Configuration keys to report.
-        medium: Key values preferred for the medium configuration (``{}``: median rule only).
-
-    Returns:
-        ``{"best": {...}, "medium": {...}, "worst": {...}}``, each the key values (without
-        ``experiment``) of that configuration.
-
-    Raises:
-        ValueError: If the experiment has no rows.
-    """
-    df = _of(summary, experiment).reset_index(drop=True)
-    if df.empty:
-        raise ValueError(f"no configurations of experiment {experiment!r}")
-    medium = {"rho": 0.6, "omega": 0.6} if medium is None else medium
-    best, worst = int(df["mean_return"].idxmax()), int(df["mean_return"].idxmin())
-    usable = bool(medium) and all(k in df for k in medium)
-    preferred = matches(df, medium) if usable else pd.Series(False, index=df.index)
-    if preferred.any():
-        mid = int(preferred.idxmax())
-    else:
-        rest = df.drop(index=[best, worst]) if len(df) > 2 else df
-        mid = int((rest["mean_return"] - df["mean_return"].median()).abs().idxmin())
-    cols = [k for k in keys if k in df and k != "experiment"]
-    plain = df[cols].astype(object)  # numpy scalars -> Python values
-    return {
-        role: plain.loc[i].to_dict()
-        for role, i in (("best", best), ("medium", mid), ("worst", worst))
-    }

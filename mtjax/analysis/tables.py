@@ -9,7 +9,7 @@ figures turn them into percentages.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -398,3 +398,62 @@ def learning_curve(
         curve[f"{name}_hi"] = curve[mean] + half * curve[sd]
     curve["window"] = int(window)
     return curve.drop(columns=["sd_return", "sd_success"]).reset_index()
+
+
+def experiment_rows(df: pd.DataFrame, experiment: str) -> pd.DataFrame:
+    """The rows of ``experiment`` (all of ``df`` where it has no ``experiment`` column)."""
+    return df[df["experiment"] == experiment] if "experiment" in df else df
+
+
+def matches(df: pd.DataFrame, config: Mapping[str, object]) -> pd.Series:
+    """Rows whose key columns equal ``config`` (floats compared with a tolerance)."""
+    mask = pd.Series(True, index=df.index)
+    for key, value in ((k, v) for k, v in config.items() if k in df):
+        numeric = isinstance(value, (int, float, np.number)) and df[key].dtype.kind in "iuf"
+        mask &= np.isclose(df[key].astype(float), value) if numeric else df[key] == value
+    return mask
+
+
+def pick_best_medium_worst(
+    summary: pd.DataFrame,
+    experiment: str = "drift",
+    keys: Sequence[str] = DEFAULT_KEYS,
+    medium: Mapping[str, float] | None = None,
+) -> dict[str, dict]:
+    """Best, a medium and the worst configuration of an experiment, by mean return.
+
+    Best has the highest ``mean_return`` and worst the lowest. Medium is the configuration
+    matching ``medium`` (default ρ = ω = 0.6, the paper's choice) if the experiment has it,
+    otherwise the one closest to the median of the mean returns among the rest (ties: first).
+
+    Args:
+        summary: Output of :func:`summary_table`.
+        experiment: Experiment to choose from.
+        keys: Configuration keys to report.
+        medium: Key values preferred for the medium configuration (``{}``: median rule only).
+
+    Returns:
+        ``{"best": {...}, "medium": {...}, "worst": {...}}``, each the key values (without
+        ``experiment``) of that configuration.
+
+    Raises:
+        ValueError: If the experiment has no rows.
+    """
+    df = experiment_rows(summary, experiment).reset_index(drop=True)
+    if df.empty:
+        raise ValueError(f"no configurations of experiment {experiment!r}")
+    medium = {"rho": 0.6, "omega": 0.6} if medium is None else medium
+    best, worst = int(df["mean_return"].idxmax()), int(df["mean_return"].idxmin())
+    usable = bool(medium) and all(k in df for k in medium)
+    preferred = matches(df, medium) if usable else pd.Series(False, index=df.index)
+    if preferred.any():
+        mid = int(preferred.idxmax())
+    else:
+        rest = df.drop(index=[best, worst]) if len(df) > 2 else df
+        mid = int((rest["mean_return"] - df["mean_return"].median()).abs().idxmin())
+    cols = [k for k in keys if k in df and k != "experiment"]
+    plain = df[cols].astype(object)  # numpy scalars -> Python values
+    return {
+        role: plain.loc[i].to_dict()
+        for role, i in (("best", best), ("medium", mid), ("worst", worst))
+    }

@@ -19,7 +19,6 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 
-from mtjax.analysis import figures as fig
 from mtjax.analysis.info import reference
 from mtjax.analysis.tables import (
     DEFAULT_KEYS,
@@ -27,6 +26,8 @@ from mtjax.analysis.tables import (
     config_labels,
     curve_columns,
     learning_curve,
+    matches,
+    pick_best_medium_worst,
     teacher_columns,
 )
 from mtjax.audit.context import bias_profiles_context
@@ -52,33 +53,41 @@ def _grid(spec: ExperimentSpec, axis: str) -> int:
     return len(spec.axes.get(axis, ()))
 
 
+def _figures():
+    """:mod:`mtjax.analysis.figures`, imported where a figure is drawn: matplotlib is loaded
+    by the workers (:mod:`mtjax.cli.workers`), not by the command's own process."""
+    from mtjax.analysis import figures
+
+    return figures
+
+
 def _selection(p, c, s, r, *, name, profiles, teachers):
-    return fig.selection_distribution(r, p, name, profiles, teachers)
+    return _figures().selection_distribution(r, p, name, profiles, teachers)
 
 
 def _heatmap(p, c, s, r, *, name):
-    return fig.heatmap(s, p, name)
+    return _figures().heatmap(s, p, name)
 
 
 def _trajectories(p, c, s, r, *, name, tau, baseline):
-    best = fig.pick_best_medium_worst(s, name)
-    return fig.trajectories(c, p, best, tau, experiment=name, baseline=baseline or "")
+    best = pick_best_medium_worst(s, name)
+    return _figures().trajectories(c, p, best, tau, experiment=name, baseline=baseline or "")
 
 
 def _curve_configs(stem: str, name: str, summary: pd.DataFrame) -> list[dict] | None:
     """The configurations of experiment ``name`` whose learning curves figure ``stem`` draws
     (None: all of them)."""
     if stem == "trajectories":
-        return list(fig.pick_best_medium_worst(summary, name).values())
+        return list(pick_best_medium_worst(summary, name).values())
     return None
 
 
 def _baseline_curve(p, c, s, r, *, name, tau):
-    return fig.baseline_curve(c, p, tau, 20, name)
+    return _figures().baseline_curve(c, p, tau, 20, name)
 
 
 def _sigma(p, c, s, r, *, name):
-    return fig.sigma_sweep(s, p, name)
+    return _figures().sigma_sweep(s, p, name)
 
 
 def _figure_plan(spec: ExperimentSpec, baseline: str | None) -> list[tuple[str, Callable]]:
@@ -125,7 +134,7 @@ def _rows_of(
         for name, configs in wanted.items():
             rows = (frame["experiment"] == name).to_numpy()
             if configs is not None and rows.any():
-                picked = [fig.matches(frame, c).to_numpy() for c in configs]
+                picked = [matches(frame, c).to_numpy() for c in configs]
                 rows = rows & np.logical_or.reduce(picked)
             mask = mask | rows
         if mask.all():
