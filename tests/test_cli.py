@@ -417,6 +417,21 @@ def test_run_tables_of_experiment_frames_equal_the_run_table_of_them_all(monkeyp
     )
 
 
+def test_run_tables_made_beside_the_run_are_kept_only_where_aligning_added_no_teacher(
+    monkeypatch,
+):
+    frames = [_episodes(name, n) for name, n in [("drift", 5), ("bias", 3), ("baseline", 0)]]
+    made = [(f, pipeline.run_table(f)) for f in frames]
+    aligned, tables = pipeline.aligned_runs(made)
+    assert tables[0] is made[0][1] and tables[1] is None and tables[2] is None
+    whole = pipeline.run_table(pipeline.concat_episodes(frames))
+    calls = []
+    run_table = pipeline.run_table
+    monkeypatch.setattr(pipeline, "run_table", lambda f: calls.append(len(f)) or run_table(f))
+    pd.testing.assert_frame_equal(pipeline.study_runs(aligned, tables), whole, check_exact=True)
+    assert calls == [len(frames[1]), len(frames[2])]  # drift's table was not made again
+
+
 def test_frames_written_to_parquet_read_back_as_their_concatenation(tmp_path, monkeypatch):
     aligned = pipeline.align_episodes([_episodes(name, n) for name, n in STUDY_FRAMES])
     with monkeypatch.context() as m:

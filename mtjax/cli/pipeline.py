@@ -206,21 +206,53 @@ def concat_episodes(frames: Sequence[pd.DataFrame]) -> pd.DataFrame:
     return pd.concat(align_episodes(frames), ignore_index=True)
 
 
-def study_runs(frames: Sequence[pd.DataFrame]) -> pd.DataFrame:
+def study_runs(
+    frames: Sequence[pd.DataFrame], tables: Sequence[pd.DataFrame | None] = ()
+) -> pd.DataFrame:
     """:func:`mtjax.analysis.tables.run_table` of the frames' rows taken together.
 
     Where the frames are alike and no experiment spans two of them (one frame per experiment,
     as a study runs them), each frame's table is made on its own and the tables are put in
     experiment order: the same table, without first copying every episode into one frame.
+    ``tables`` may hold a frame's table made already (None: made here), as
+    :func:`framed_runs` gives them.
     """
     if len(frames) == 1:
-        return run_table(frames[0])
+        return tables[0] if tables and tables[0] is not None else run_table(frames[0])
     names = [set(f["experiment"].unique()) for f in frames]
     if not io.alike(frames) or len(set().union(*names)) < sum(map(len, names)):
         return run_table(concat_episodes(frames))
-    runs = pd.concat([run_table(f) for f in frames], ignore_index=True)
+    made = list(tables) or [None] * len(frames)
+    runs = pd.concat(
+        [run_table(f) if t is None else t for f, t in zip(frames, made, strict=True)],
+        ignore_index=True,
+    )
     order = np.argsort(runs["experiment"].to_numpy(str), kind="stable")
     return runs.take(order).reset_index(drop=True)
+
+
+def framed_runs(
+    result: GridResult | ShardResult, constants: dict
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """An experiment's episode frame and its :func:`mtjax.analysis.tables.run_table`, made
+    while the next experiment runs (the host is mostly waiting for it meanwhile)."""
+    frame = result.to_dataframe(**constants)
+    return frame, run_table(frame)
+
+
+def aligned_runs(
+    framed: Sequence[tuple[pd.DataFrame, pd.DataFrame]],
+) -> tuple[list[pd.DataFrame], list[pd.DataFrame | None]]:
+    """The frames of :func:`framed_runs` aligned (:func:`align_episodes`), and each one's run
+    table where aligning left its teachers as they were (None: a frame that gained teacher
+    columns, whose table :func:`study_runs` makes again). A table does not depend on the order
+    of its frame's columns, only on which there are."""
+    frames = align_episodes([frame for frame, _ in framed])
+    tables = [
+        table if teacher_columns(frame) == teacher_columns(aligned) else None
+        for (frame, table), aligned in zip(framed, frames, strict=True)
+    ]
+    return frames, tables
 
 
 def start_statistics(
@@ -288,8 +320,7 @@ def run_study(
             if ready is not None:
                 ready.result()  # its programs are ready (or will compile here)
             result, times = run_grid_of(spec, outdir)
-            # the frame is made while the next experiment runs (its host is mostly waiting)
-            framed.append(framing.submit(result.to_dataframe, **spec.constants))
+            framed.append(framing.submit(framed_runs, result, spec.constants))
             experiments[spec.name] = {
                 **times,
                 "n_configs": spec.n_configs,
@@ -298,13 +329,13 @@ def run_study(
                 "config": spec.config,
                 "info": spec.info.to_dict(),
             }
-        frames = [f.result() for f in framed]
+        made = [f.result() for f in framed]
     finally:
         ahead.shutdown(wait=False, cancel_futures=True)
         framing.shutdown(wait=False, cancel_futures=True)
-    episodes = align_episodes(frames)  # one frame per experiment: never copied into one
+    episodes, tables = aligned_runs(made)  # one frame per experiment: never copied into one
     if any(s.sharded for s in specs):
-        return write_shard(outdir, name, specs, episodes, experiments, config_yaml, started)
+        return write_shard(outdir, name, specs, episodes, experiments, config_yaml, started, tables)
     return write_outputs(
         outdir,
         name,
@@ -317,6 +348,7 @@ def run_study(
         advising=advising,
         started=started,
         workers=workers,
+        tables=tables,
     )
 
 
@@ -341,13 +373,15 @@ def write_shard(
     experiments: dict,
     config_yaml: str,
     started: float,
+    tables: Sequence[pd.DataFrame | None] = (),
 ) -> Study:
     """Writes one share's files: its episodes and runs, ``shard.json``, config and meta.
 
     ``shard.json`` holds ``shard``, ``shards`` and per experiment its :func:`shard_record`;
-    ``meta.json``, written last, marks the share finished.
+    ``meta.json``, written last, marks the share finished. ``tables``: as for
+    :func:`study_runs`.
     """
-    runs = study_runs(episodes)
+    runs = study_runs(episodes, tables)
     shard = {
         "shard": specs[0].shard,
         "shards": specs[0].shards,
@@ -380,6 +414,7 @@ def write_outputs(
     write_episodes: Callable[[Path, Sequence[pd.DataFrame]], Path] = io.write_parquet,
     extra_meta: dict | None = None,
     workers: Executor | None = None,
+    tables: Sequence[pd.DataFrame | None] = (),
 ) -> Study:
     """Writes a study's outputs from its episodes: tables, statistics, figures, report, meta.
 
@@ -401,6 +436,7 @@ def write_outputs(
       workers: processes that compute the statistics and the audit and draw the figures
         while the report is written (:func:`mtjax.cli.workers.analysis_workers`); None: all
         of it here.
+      tables: each frame's run table where it was made already (:func:`study_runs`).
 
     Returns:
       The :class:`Study`.
@@ -414,7 +450,7 @@ def write_outputs(
     with ThreadPoolExecutor(1, thread_name_prefix="mtjax-parquet") as writer:
         parquet = writer.submit(write_episodes, outdir / "episodes.parquet", episodes)
         config_file = io.write_text(outdir / "config.yaml", config_yaml)  # the audit reads it
-        runs = study_runs(episodes)
+        runs = study_runs(episodes, tables)
         summary = summary_table(runs)
         statistics = start_statistics(specs, runs, workers)
         audited = report.start_audit(outdir, runs, workers) if audit else None
