@@ -2,17 +2,19 @@
 
 Before it imports the command line, it starts the server its analysis workers are forked from
 (:func:`mtjax.cli.workers.start_server`), which imports their modules on another core meanwhile.
-It also asks NumPy not to back large arrays with transparent huge pages
-(``NUMPY_MADVISE_HUGEPAGE=0``, unless set already): the study's frames and tables are made
-once and freed, and each fresh 2 MB page is zeroed when first touched, which cost a paper run
-about a second of CPU (docs/PERFORMANCE.md).
+It also keeps large host arrays off transparent huge pages, unless the environment says
+otherwise: NumPy's (``NUMPY_MADVISE_HUGEPAGE=0``) and Arrow's, whose default pool (mimalloc)
+asks for them (``ARROW_DEFAULT_MEMORY_POOL=system``: the C heap). A study's frames and tables
+are made once and freed, and each fresh 2 MB page is zeroed when first touched: together about
+1.5 CPU-s of a warm paper run (docs/PERFORMANCE.md).
 """
 
 if __name__ == "__main__":
     import contextlib
     import os
 
-    os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")  # read when NumPy is imported
+    os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")  # both read when first imported
+    os.environ.setdefault("ARROW_DEFAULT_MEMORY_POOL", "system")
 
     from mtjax.cli.workers import start_server, worker_count
     from mtjax.core.errors import ConfigError
