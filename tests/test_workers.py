@@ -146,8 +146,9 @@ def test_workers_are_had_once_jax_runs_have_their_modules_and_never_start_jax(tm
 
 @slow
 def test_the_command_lines_own_process_loads_none_of_the_workers_modules():
+    # mtjax.cli.callbacks: Hydra imports it as the command starts (conf/config.yaml)
     script = (
-        "import sys; import mtjax.cli.sweep\n"
+        "import sys; import mtjax.cli.sweep, mtjax.cli.callbacks\n"
         "heavy = sorted({'matplotlib', 'scipy.stats', 'statsmodels'} & set(sys.modules))\n"
         "assert not heavy, heavy"
     )

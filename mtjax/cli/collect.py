@@ -34,7 +34,6 @@ import pandas as pd
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
-from mtjax.analysis import figures as fig
 from mtjax.analysis.tables import DEFAULT_KEYS, config_labels
 from mtjax.cli import pipeline
 from mtjax.cli.config import build_experiments
@@ -371,6 +370,8 @@ def collect(root: str | Path) -> Collection:
     jobs = find_jobs(root)
     if not jobs:
         raise CollectError(f"{root} holds no job directories (none has .hydra/overrides.yaml)")
+    from mtjax.analysis import figures as fig  # matplotlib: loaded to collect, not by each job
+
     entries, files, problems = _entries(root, jobs)
     summary = sweep_summary(entries)
     files.append(io.write_csv(root / SUMMARY_FILE, summary))
