@@ -1,7 +1,7 @@
 seeds: 50          # runs per configuration
 episodes: 1000     # episodes per run
 seed: 0            # experiment seed (teachers and every run key derive from it)
-chunk: 100         # episodes per compiled call (progress bar step); null: all at once
+chunk: 250         # episodes per compiled call (progress bar step); null: all at once
 block: null        # runs per compiled call; null: all (set it to bound memory)
 checkpoint: true   # save progress after every chunk in <run dir>/checkpoint; a rerun resumes
 fresh: false       # true: discard a checkpoint or finished study in the run dir, start afresh

@@ -134,7 +134,7 @@ class RunsConf:
     seeds: int = 50
     episodes: int = 1000
     seed: int = 0
-    chunk: int | None = 100
+    chunk: int | None = 250
     block: int | None = None
     checkpoint: bool = True
     fresh: bool = False
