@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mtjax.engine.pages import small_pages
+
 STUDIES = ("drift", "bias", "paper")
 NUMBA_STUDIES = ("drift", "bias")  # the studies the Numba peer implements
 ROOT = Path(__file__).resolve().parents[1]  # the checkout: ``python -m benchmarks`` runs here
@@ -82,6 +84,7 @@ def child(study: str, devices: int, seeds: int, episodes: int) -> dict:
 def measure(study: str, devices: int, seeds: int, episodes: int) -> dict:
     """:func:`child` in a subprocess, so its peak memory is its own."""
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES")}
+    small_pages(env)  # as the command line runs
     cmd = [
         sys.executable,
         "-m",
@@ -138,7 +141,7 @@ def numba_child(study: str, threads: list[int], seeds: int, episodes: int) -> di
 def measure_numba(study: str, threads: list[int], seeds: int, episodes: int) -> dict:
     """:func:`numba_child` in a subprocess with a cold Numba cache in a temporary directory."""
     with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        env = small_pages({**os.environ, "NUMBA_CACHE_DIR": cache})
         env.pop("NUMBA_NUM_THREADS", None)
         cmd = [sys.executable, "-m", "benchmarks", "--numba-child", study, "--threads"]
         cmd += [str(n) for n in threads] + ["--seeds", str(seeds), "--episodes", str(episodes)]

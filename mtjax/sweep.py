@@ -2,20 +2,16 @@
 
 Before it imports the command line, it starts the server its analysis workers are forked from
 (:func:`mtjax.cli.workers.start_server`), which imports their modules on another core meanwhile.
-It also keeps large host arrays off transparent huge pages, unless the environment says
-otherwise: NumPy's (``NUMPY_MADVISE_HUGEPAGE=0``) and Arrow's, whose default pool (mimalloc)
-asks for them (``ARROW_DEFAULT_MEMORY_POOL=system``: the C heap). A study's frames and tables
-are made once and freed, and each fresh 2 MB page is zeroed when first touched: together about
-1.5 CPU-s of a warm paper run (docs/PERFORMANCE.md).
+First of all it keeps large host arrays off transparent huge pages
+(:func:`mtjax.engine.pages.small_pages`), which only acts before NumPy is imported.
 """
 
 if __name__ == "__main__":
     import contextlib
-    import os
 
-    os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")  # both read when first imported
-    os.environ.setdefault("ARROW_DEFAULT_MEMORY_POOL", "system")
+    from mtjax.engine.pages import small_pages
 
+    small_pages()
     from mtjax.cli.workers import start_server, worker_count
     from mtjax.core.errors import ConfigError
 
