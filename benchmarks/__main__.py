@@ -1,12 +1,6 @@
-"""``python -m benchmarks``: the benchmark (:mod:`benchmarks.bench`), in a process whose large
-host arrays stay off transparent huge pages, as the command line's (:mod:`mtjax.engine.pages`;
-``--stream`` runs here, the studies in processes of their own)."""
+"""``python -m benchmarks``: the benchmark (:mod:`benchmarks.bench`)."""
 
-from mtjax.engine.pages import small_pages
-
-small_pages()  # before NumPy is imported
-
-from benchmarks.bench import main  # noqa: E402
+from benchmarks.bench import main
 
 if __name__ == "__main__":
     main()
