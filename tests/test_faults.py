@@ -353,6 +353,16 @@ def test_every_atomic_write_syncs_the_file_before_the_rename_and_the_directory_a
 # --- 6. SIGTERM and Ctrl-C -----------------------------------------------------------------------
 
 
+def test_a_signal_after_the_last_chunk_stops_nothing_and_says_so(caplog):
+    with caplog.at_level(logging.WARNING, "mtjax.engine.interrupt"), stop_between_chunks():
+        os.kill(os.getpid(), signal.SIGTERM)  # no chunk left: the work goes on to its end
+        done = True
+    assert done
+    first, *_, last = [r.getMessage() for r in caplog.records]
+    assert first.startswith("SIGTERM: stopping after the chunk in flight")
+    assert last == "SIGTERM came after the last chunk: nothing was stopped, the work is done"
+
+
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_stops_after_the_chunk_in_flight_and_the_grid_resumes(signum, tmp_path, want):
     ckpt, seen = tmp_path / "ckpt", []

@@ -5,8 +5,9 @@ Slurm sends SIGTERM to a preempted job and SIGKILL some seconds later. Inside
 in flight finishes (a compiled call cannot be left half-way anyway), it is saved, and
 :func:`check`, called after every chunk, raises :class:`mtjax.core.errors.Interrupted`. A second
 signal raises at once, dropping the chunk in flight; the checkpoint stays consistent because
-every file of it is renamed into place whole, the commit record last. Outside the context
-manager signals keep their usual effect.
+every file of it is renamed into place whole, the commit record last. A signal after the last
+chunk (the command line's analysis, say) stops nothing: the work inside finishes, and leaving
+the context says so. Outside the context manager signals keep their usual effect.
 """
 
 from __future__ import annotations
@@ -46,6 +47,9 @@ def stop_between_chunks(
     previous = {s: signal.signal(s, handle) for s in signums}
     try:
         yield
+        if _pending:  # it came after the last chunk: the work ended without a stop
+            name = signal.Signals(_pending[0]).name
+            log.warning("%s came after the last chunk: nothing was stopped, the work is done", name)
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
