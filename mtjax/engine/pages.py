@@ -6,10 +6,11 @@ study's episode frames, tables and transfers are large arrays made once and free
 fresh 2 MB page is zeroed when first touched, again and again: about 1.5 CPU-s of a warm paper
 run on this project's 2-core VM (docs/PERFORMANCE.md). :data:`SETTINGS` are the libraries' own
 switches; they act only in a process that has not imported NumPy or Arrow yet, so the command
-line sets them first thing, and the benchmark in the processes that run its studies. Not for
-``stream_grid``: the 100,000-run stream ran 194 s at 766 MB peak with them against 177 s and
-693 MB without (one pair; a long process writing Parquet from a thread, where the C heap
-keeps more). Results do not depend on them.
+lines (``python -m mtjax.sweep``, ``python -m mtjax.collect``) set them first thing, and the
+benchmark in the processes that run its studies. Not the benchmark's ``stream_grid``: the
+100,000-run stream ran 194 s at 766 MB peak with them against 177 s and 693 MB without (one
+pair; a long process writing Parquet from a thread, where the C heap keeps more). Results do
+not depend on them.
 
 This module imports nothing outside the standard library.
 """
