@@ -1,9 +1,9 @@
 """``python -m mtjax.sweep``: the Hydra command line (:mod:`mtjax.cli.sweep`).
 
-Before it imports the command line, it starts the server its analysis workers are forked from
-(:func:`mtjax.cli.workers.start_server`), which imports their modules on another core meanwhile.
-First of all it keeps large host arrays off transparent huge pages
-(:func:`mtjax.engine.pages.small_pages`), which only acts before NumPy is imported.
+Before it imports the command line, it keeps large host arrays off transparent huge pages
+(:func:`mtjax.engine.pages.small_pages`, which acts only before NumPy is imported), then starts
+the server its analysis workers are forked from (:func:`mtjax.cli.workers.start_server`), which
+imports their modules on another core meanwhile.
 """
 
 if __name__ == "__main__":
