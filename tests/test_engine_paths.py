@@ -262,3 +262,20 @@ def test_fence_returns_its_input_over_the_range_it_is_used_on():
     np.testing.assert_array_equal(out, x)
     hlo = jax.jit(lambda x, one: fence(x, one)).lower(x, jnp.int32(1)).compile().as_text()
     assert "divide" in hlo  # the runtime 1 is not folded away
+
+
+@pytest.mark.parametrize(("n_runs", "n_devices", "group"), [(12, 1, 5), (12, 2, 5), (7, 3, 2)])
+def test_a_chunk_is_recorded_in_run_order_whatever_the_layout(n_runs, n_devices, group):
+    """Each run's episodes land in its own row of the block's arrays, at the chunk's episodes,
+    however the layout dealt runs to lanes (padding lanes dropped)."""
+    from mtjax.engine import execute
+
+    lay = execute.layout(n_runs, n_devices, group)
+    lanes, chunk, episodes = len(lay.order), 3, 7
+    made = np.arange(lanes * chunk * 2, dtype=np.int32).reshape(lanes, chunk, 2)
+    out = execute._record(None, {"m": made}, lay.positions, 2, episodes)
+    assert out["m"].shape == (n_runs, episodes, 2)
+    np.testing.assert_array_equal(out["m"][:, 2:5], made[lay.positions])
+    again = execute._record(out, {"m": made + 1}, lay.positions, 4, episodes)
+    np.testing.assert_array_equal(again["m"][:, 4:7], made[lay.positions] + 1)
+    np.testing.assert_array_equal(again["m"][:, 2:4], made[lay.positions][:, :2])

@@ -313,18 +313,32 @@ def _record(out, chunk, positions: np.ndarray, at: int, n_episodes: int) -> Epis
     into episodes ``[at, at + chunk)`` of ``out`` (leading (runs, n_episodes) axes, runs in
     grid order), allocated here if None; returns ``out``.
 
-    One copy per chunk, straight into the block's arrays: taking each chunk's runs back into
-    grid order and concatenating the chunks at the end copied the metrics twice.
+    One copy per chunk, straight into the block's arrays, one slice per stretch of runs that
+    sit in consecutive lanes (a group, or a device's share). ``np.take`` into the strided
+    slice went through a temporary copy *of the slice* first: reading the block's untouched
+    pages mapped them to the kernel's zero page, and writing them back then faulted every page
+    again, each fault a TLB flush on every core (bias, 2 devices: ~0.25 s of 1.3 s).
     """
     if out is None:
         out = _allocate(chunk, len(positions), n_episodes)
+    stretches = _consecutive(positions)
 
     def put(o, m):
         m = np.asarray(m)
-        np.take(m, positions, axis=0, out=o[:, at : at + m.shape[1]], mode="clip")
+        dest = o[:, at : at + m.shape[1]]
+        for first, stop, lane in stretches:
+            dest[first:stop] = m[lane : lane + stop - first]
 
     jax.tree.map(put, out, chunk)
     return out
+
+
+def _consecutive(positions: np.ndarray) -> list[tuple[int, int, int]]:
+    """``(first run, stop run, first lane)`` of each stretch of runs in consecutive lanes."""
+    breaks = np.flatnonzero(np.diff(positions) != 1) + 1
+    starts = np.concatenate([[0], breaks])
+    stops = np.concatenate([breaks, [len(positions)]])
+    return [(int(a), int(b), int(positions[a])) for a, b in zip(starts, stops, strict=True)]
 
 
 def _allocate(like: EpisodeMetrics, n_runs: int, n_episodes: int) -> EpisodeMetrics:
