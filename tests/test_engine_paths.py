@@ -279,3 +279,11 @@ def test_a_chunk_is_recorded_in_run_order_whatever_the_layout(n_runs, n_devices,
     again = execute._record(out, {"m": made + 1}, lay.positions, 4, episodes)
     np.testing.assert_array_equal(again["m"][:, 4:7], made[lay.positions] + 1)
     np.testing.assert_array_equal(again["m"][:, 2:4], made[lay.positions][:, :2])
+
+
+def test_stretches_of_consecutive_lanes_end_where_a_device_starts():
+    from mtjax.engine.execute import _consecutive
+
+    assert _consecutive(np.arange(10)) == [(0, 10, 0)]
+    assert _consecutive(np.arange(10), [0, 5]) == [(0, 5, 0), (5, 10, 5)]
+    assert _consecutive(np.array([4, 5, 0, 1, 2, 7])) == [(0, 2, 4), (2, 5, 0), (5, 6, 7)]

@@ -9,7 +9,7 @@ recompiles between chunks or blocks of the same size.
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import jax
@@ -313,32 +313,45 @@ def _record(out, chunk, positions: np.ndarray, at: int, n_episodes: int) -> Epis
     into episodes ``[at, at + chunk)`` of ``out`` (leading (runs, n_episodes) axes, runs in
     grid order), allocated here if None; returns ``out``.
 
-    One copy per chunk, straight into the block's arrays, one slice per stretch of runs that
-    sit in consecutive lanes (a group, or a device's share). ``np.take`` into the strided
-    slice went through a temporary copy *of the slice* first: reading the block's untouched
-    pages mapped them to the kernel's zero page, and writing them back then faulted every page
-    again, each fault a TLB flush on every core (bias, 2 devices: ~0.25 s of 1.3 s).
+    One copy per chunk, straight from each device's buffer into the block's arrays, one slice
+    per stretch of runs in consecutive lanes of one device (a group, or a device's share):
+    gathering a sharded leaf into one host array first copied the metrics twice. And
+    ``np.take`` into the strided slice went through a temporary copy *of the slice*: reading
+    the block's untouched pages mapped them to the kernel's zero page, and writing them back
+    then faulted every page again, each fault a TLB flush on every core (bias, 2 devices:
+    ~0.25 s of 1.3 s).
     """
     if out is None:
         out = _allocate(chunk, len(positions), n_episodes)
-    stretches = _consecutive(positions)
 
     def put(o, m):
-        m = np.asarray(m)
-        dest = o[:, at : at + m.shape[1]]
-        for first, stop, lane in stretches:
-            dest[first:stop] = m[lane : lane + stop - first]
+        pieces = _pieces(m)
+        dest = o[:, at : at + pieces[0][1].shape[1]]
+        for first, stop, lane in _consecutive(positions, [start for start, _ in pieces]):
+            start, piece = next(p for p in reversed(pieces) if p[0] <= lane)
+            dest[first:stop] = piece[lane - start : lane - start + stop - first]
 
     jax.tree.map(put, out, chunk)
     return out
 
 
-def _consecutive(positions: np.ndarray) -> list[tuple[int, int, int]]:
-    """``(first run, stop run, first lane)`` of each stretch of runs in consecutive lanes."""
-    breaks = np.flatnonzero(np.diff(positions) != 1) + 1
-    starts = np.concatenate([[0], breaks])
-    stops = np.concatenate([breaks, [len(positions)]])
-    return [(int(a), int(b), int(positions[a])) for a, b in zip(starts, stops, strict=True)]
+def _pieces(x) -> list[tuple[int, np.ndarray]]:
+    """``(first lane, host view)`` of each device's share of ``x`` (a NumPy array: one piece),
+    in lane order. On CPU a device buffer is host memory: the views copy nothing."""
+    if not isinstance(x, jax.Array) or len(x.addressable_shards) == 1:
+        return [(0, np.asarray(x))]
+    shards = {s.index[0].start or 0: s.data for s in x.addressable_shards}
+    return [(start, np.asarray(shards[start])) for start in sorted(shards)]
+
+
+def _consecutive(positions: np.ndarray, cuts: Sequence[int] = ()) -> list[tuple[int, int, int]]:
+    """``(first run, stop run, first lane)`` of each stretch of runs in consecutive lanes that
+    no lane in ``cuts`` starts anew."""
+    lanes = np.asarray(positions)
+    breaks = (np.diff(lanes) != 1) | np.isin(lanes[1:], np.asarray(cuts, lanes.dtype))
+    starts = np.concatenate([[0], np.flatnonzero(breaks) + 1])
+    stops = np.concatenate([starts[1:], [len(lanes)]])
+    return [(int(a), int(b), int(lanes[a])) for a, b in zip(starts, stops, strict=True)]
 
 
 def _allocate(like: EpisodeMetrics, n_runs: int, n_episodes: int) -> EpisodeMetrics:
@@ -409,7 +422,7 @@ def run_block(
 
     def taken(out, done: _Chunk):
         """The host's share of a finished chunk: its metrics recorded, ``on_chunk`` told."""
-        out = _record(out, jax.device_get(done.metrics), lay.positions, done.first, n_episodes)
+        out = _record(out, done.metrics, lay.positions, done.first, n_episodes)
         if on_chunk is not None:
             end = done.first + done.n
             chunk_metrics = _episodes(out, done.first, end)
