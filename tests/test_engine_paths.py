@@ -253,6 +253,23 @@ def test_shared_teachers_ignore_advice_and_selection_and_compile_once():
             np.testing.assert_array_equal(a, b)
 
 
+def test_random_and_fixed_start_teachers_share_one_training_program():
+    """The start rule is a leaf: the bias study's fixed-start teachers train with the drift
+    specialists' program, and each set learns what its own rule gives."""
+    from mtjax.engine import training
+
+    base, key = mtjax.drift_run(), jax.random.key(3)
+    fixed = replace(mtjax.drift_specialists(), random_start=jnp.asarray(False))
+    train_shared(key, mtjax.drift_specialists(), base, 20)
+    compiled = training._train_shared.cache_size()
+    got = train_shared(key, fixed, base, 20)
+    assert training._train_shared.cache_size() == compiled
+    want = jax.jit(training.train_teachers, static_argnames=("episodes",))(key, fixed, base, 20)
+    np.testing.assert_array_equal(got.q, want.q)
+    drawn = train_shared(key, mtjax.drift_specialists(), base, 20)
+    assert not np.array_equal(got.q, drawn.q)
+
+
 def test_fence_returns_its_input_over_the_range_it_is_used_on():
     from mtjax.engine.rollout import fence
 

@@ -37,7 +37,9 @@ STANDARD_PROFILE = (10.0, -0.1, -10.0)
 
 @pytree_dataclass
 class EnvParams:
-    """GridWorld params. ``goal`` and ``start`` are leaves; the layout is static."""
+    """GridWorld params. ``goal``, ``start`` and ``random_start`` are leaves; the layout is
+    static. A start rule that is a leaf lets one program serve random and fixed starts (one
+    teacher-training program for every teacher set: a compile less in a study with both)."""
 
     goal: Array  # (2,) int32 (row, col)
     start: Array  # (2,) int32 (row, col); used only when ``random_start`` is False
@@ -45,7 +47,7 @@ class EnvParams:
     height: int = static_field(10)
     width: int = static_field(10)
     max_steps: int = static_field(100)
-    random_start: bool = static_field(True)
+    random_start: Array | bool = True  # () bool
 
     @property
     def n_states(self) -> int:
@@ -77,11 +79,10 @@ def reset(u: Array, params: EnvParams) -> EnvState:
       The state at step 0.
     """
     goal = cell_index(params.goal, params.width)
-    if params.random_start:
-        k = jnp.floor(u * (params.n_states - 1)).astype(jnp.int32)
-        pos = jnp.where(k >= goal, k + 1, k)  # skip the goal cell
-    else:
-        pos = cell_index(params.start, params.width).astype(jnp.int32)
+    k = jnp.floor(u * (params.n_states - 1)).astype(jnp.int32)
+    drawn = jnp.where(k >= goal, k + 1, k)  # skip the goal cell
+    fixed = cell_index(params.start, params.width).astype(jnp.int32)
+    pos = jnp.where(params.random_start, drawn, fixed)
     return EnvState(pos=pos, t=jnp.int32(0))
 
 

@@ -25,7 +25,7 @@ class TeacherProfiles:
     start: Array  # (n_teachers, 2) int32; used only when random_start is False
     reward: RewardProfile  # leaves (n_teachers,) float32
     eps_start: Array  # (n_teachers,) float32
-    random_start: bool = static_field(True)
+    random_start: Array | bool = True  # () bool, for every teacher (a leaf: see EnvParams)
     names: tuple[str, ...] = static_field(())
 
     @property
@@ -85,7 +85,7 @@ def teacher_profiles(
             timeout=jnp.asarray(rewards[:, 2]),
         ),
         eps_start=jnp.asarray(np.asarray(eps_start, np.float32).reshape(n)),
-        random_start=random_start,
+        random_start=jnp.asarray(bool(random_start)),
         names=tuple(names) or tuple(f"T{i}" for i in range(n)),
     )
 

@@ -44,8 +44,17 @@ AXES: dict[str, tuple[str, ...]] = {
 }
 # Leaves a run's key does not fold in: the advising strategies' numbers. Runs that differ only in
 # them draw the same random numbers, so budgets and thresholds are compared pair by pair, and a
-# run with no budget is the run of the paper's mechanism, bit for bit.
-UNKEYED = frozenset({("advice", "budget"), ("advice", "threshold"), ("advice", "ask_threshold")})
+# run with no budget is the run of the paper's mechanism, bit for bit. The start rule is a leaf
+# only so that one program serves both rules (mtjax.core.env.EnvParams); runs that differ in it
+# alone draw the same numbers, as they did when it was static.
+UNKEYED = frozenset(
+    {
+        ("advice", "budget"),
+        ("advice", "threshold"),
+        ("advice", "ask_threshold"),
+        ("env", "random_start"),
+    }
+)
 
 
 PLUGIN_GROUPS = ("selection", "advice")  # whose ``extra`` numbers are axes of their own name

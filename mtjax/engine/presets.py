@@ -58,7 +58,7 @@ def run_params(
         height=height,
         width=width,
         max_steps=max_steps,
-        random_start=random_start,
+        random_start=jnp.asarray(bool(random_start)),
     )
     return RunParams(
         env=env,
