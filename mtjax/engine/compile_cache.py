@@ -15,7 +15,10 @@ import jax
 
 ENV = "JAX_COMPILATION_CACHE_DIR"
 MIN_COMPILE_ENV = "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"  # JAX's own; wins when set
-MIN_COMPILE_S = 0.5  # programs that compile faster than this are not worth a file
+# Programs that compile faster than this are not worth a file. JAX's own default is 1 s; the
+# shared teacher training compiles in 0.4-0.6 s here, and under 0.5 s it was compiled again on
+# every warm run (0.48 s at the start of a paper run). JAX's small programs take 5-30 ms.
+MIN_COMPILE_S = 0.2
 
 
 def use_compile_cache(directory: str | None) -> Path | None:
