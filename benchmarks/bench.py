@@ -158,6 +158,19 @@ def have_numba() -> bool:
     return True
 
 
+def speedups(what: str, times: dict[str, dict[int, float]]) -> str:
+    """One line: each study's run time on 1 device or thread over its time on each larger count
+    (``times``: study -> count -> run seconds); studies without a count of 1 are left out."""
+    parts = [
+        f"{study} {n}: {by[1] / t:.2f}×"
+        for study, by in times.items()
+        if 1 in by
+        for n, t in sorted(by.items())
+        if n > 1
+    ]
+    return f"speed-up of {what} (run time on 1 / on n): " + (", ".join(parts) or "none measured")
+
+
 def numba_peer(args, rows: dict, measure=measure_numba) -> None:
     """Times the Numba peer on the drift and bias studies and prints mtjax's speed-up over it.
 
@@ -188,6 +201,10 @@ def numba_peer(args, rows: dict, measure=measure_numba) -> None:
                 f"{t['run_s']:>7.2f} {t['episodes'] / t['run_s']:>11,.0f} "
                 f"{t['steps'] / t['run_s']:>11,.0f} {t['run_s'] * int(n) / t['steps'] * 1e9:>12.1f}"
             )
+    threads = {
+        s: {int(n): t["run_s"] for n, t in m["by_threads"].items()} for s, m in measured.items()
+    }
+    print(speedups("more threads", threads))
     print("\nmtjax against the Numba peer (peer time / mtjax time; > 1: mtjax is faster):")
     print(
         f"{'study':<7} {'dev':>3} {'thr':>3} {'per study':>9} {'per step':>9} {'per step·core':>13}"
@@ -365,6 +382,10 @@ def main(argv=None) -> None:
                 f" {m['steps'] / m['run_s']:>11,.0f} {m['peak_rss_mb']:>8.0f}",
                 flush=True,
             )
+    devices = {
+        s: {rows[s, d]["devices"]: rows[s, d]["run_s"] for d in args.devices} for s in args.studies
+    }
+    print(speedups("more devices", devices))
     print(
         f"\nNumPy loop, {args.numpy_runs} runs per experiment spread over its grid's "
         "configurations (teacher training excluded):"

@@ -52,6 +52,7 @@ def test_numba_peer_ratios(monkeypatch, capsys):
     bench.numba_peer(_args(studies=["drift"], devices=[2]), rows, measure=lambda *_: peer)
     out = capsys.readouterr().out.splitlines()
     assert "Numba 0.0" in out[1]
+    assert "speed-up of more threads (run time on 1 / on n): drift 2: 2.00×" in out
     # 2 threads: per study 2/4; per step (2/40k)/(4/20k) = 0.25; per core the same (2 vs 2)
     assert out[-2].split() == ["drift", "2", "2", "0.50×", "0.25×", "0.25×"]
     # 1 thread: per study 4/4; per step 0.5; per core 0.5 · 1/2
@@ -76,3 +77,10 @@ def test_the_gpu_check_parses_and_passes_the_benchmark_only_flags_it_has():
     )
     assert {"--studies", "--devices", "--stream", "--block", "--quick"} <= given
     assert given <= set(re.findall(r"--[a-z][a-z-]*", done.stdout))
+
+
+def test_speedups_divide_the_one_device_time_by_each_larger_counts():
+    times = {"drift": {1: 3.0, 2: 1.6, 4: 1.0}, "bias": {2: 1.0}}
+    line = bench.speedups("more devices", times)
+    assert line == "speed-up of more devices (run time on 1 / on n): drift 2: 1.88×, drift 4: 3.00×"
+    assert bench.speedups("more threads", {"bias": {2: 1.0}}).endswith("none measured")
