@@ -39,7 +39,7 @@ NUMBA_STUDIES = ("drift", "bias")  # the studies the Numba peer implements
 ROOT = Path(__file__).resolve().parents[1]  # the checkout: ``python -m benchmarks`` runs here
 
 
-def _specs(study: str, seeds: int, episodes: int):
+def _specs(study: str, seeds: int, episodes: int, chunk: int | None = None):
     from hydra import compose, initialize_config_dir
 
     from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
@@ -49,6 +49,7 @@ def _specs(study: str, seeds: int, episodes: int):
         f"runs.seeds={seeds}",
         f"runs.episodes={episodes}",
         "runs.checkpoint=false",
+        *([f"runs.chunk={chunk}"] if chunk else []),
     ]
     register_schema()
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
@@ -56,7 +57,7 @@ def _specs(study: str, seeds: int, episodes: int):
     return build_experiments(cfg, tuple(overrides))
 
 
-def child(study: str, devices: int, seeds: int, episodes: int) -> dict:
+def child(study: str, devices: int, seeds: int, episodes: int, chunk: int | None = None) -> dict:
     """Runs one study in this (fresh) process and measures it."""
     from mtjax.engine.devices import use_cpu_cores, whole_loops
 
@@ -68,7 +69,7 @@ def child(study: str, devices: int, seeds: int, episodes: int) -> dict:
 
     out = {"teacher_s": 0.0, "compile_s": 0.0, "run_s": 0.0, "runs": 0, "episodes": 0, "steps": 0}
     with tempfile.TemporaryDirectory() as tmp:
-        for spec in _specs(study, seeds, episodes):
+        for spec in _specs(study, seeds, episodes, chunk):
             frame, times = run_experiment(spec, Path(tmp))
             out["teacher_s"] += times.get("teacher_training_s", 0.0)
             out["compile_s"] += times["compile_s"]
@@ -81,7 +82,7 @@ def child(study: str, devices: int, seeds: int, episodes: int) -> dict:
     return out
 
 
-def measure(study: str, devices: int, seeds: int, episodes: int) -> dict:
+def measure(study: str, devices: int, seeds: int, episodes: int, chunk: int | None = None) -> dict:
     """:func:`child` in a subprocess, so its peak memory is its own."""
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES")}
     small_pages(env)  # as the command line runs
@@ -97,6 +98,7 @@ def measure(study: str, devices: int, seeds: int, episodes: int) -> dict:
         str(seeds),
         "--episodes",
         str(episodes),
+        *(["--chunk", str(chunk)] if chunk else []),
     ]
     done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True, cwd=ROOT)
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -334,6 +336,12 @@ def main(argv=None) -> None:
     ap.add_argument("--quick", action="store_true", help="5 seeds × 200 episodes")
     ap.add_argument("--seeds", type=int, default=50)
     ap.add_argument("--episodes", type=int, default=1000)
+    ap.add_argument(
+        "--chunk",
+        type=int,
+        help="mtjax's episodes per compiled call (default: runs.chunk's, 250); each chunk ends "
+        "with the devices waiting for each other",
+    )
     ap.add_argument("--devices", type=int, nargs="+", default=[1, os.cpu_count() or 1])
     ap.add_argument(
         "--numpy-runs", type=int, default=25, help="NumPy-loop runs per experiment (drift grid: 25)"
@@ -360,13 +368,14 @@ def main(argv=None) -> None:
     if args.quick:
         args.seeds, args.episodes = 5, 200
     if args.child:
-        print(json.dumps(child(args.child, args.devices[0], args.seeds, args.episodes)))
+        print(json.dumps(child(args.child, args.devices[0], args.seeds, args.episodes, args.chunk)))
         return
     if args.numba_child:
         print(json.dumps(numba_child(args.numba_child, args.threads, args.seeds, args.episodes)))
         return
     print(f"machine: {machine()}")
-    print(f"scale: {args.seeds} seeds per configuration × {args.episodes} episodes\n")
+    chunks = f", mtjax in chunks of {args.chunk} episodes" if args.chunk else ""
+    print(f"scale: {args.seeds} seeds per configuration × {args.episodes} episodes{chunks}\n")
     rows, rng = {}, np.random.default_rng(0)
     head = (
         f"{'study':<7} {'dev':>3} {'runs':>6} {'teach s':>8} {'compile s':>9} {'run s':>7} "
@@ -375,7 +384,7 @@ def main(argv=None) -> None:
     print(head)
     for study in args.studies:
         for d in dict.fromkeys(args.devices):
-            m = rows[study, d] = measure(study, d, args.seeds, args.episodes)
+            m = rows[study, d] = measure(study, d, args.seeds, args.episodes, args.chunk)
             print(
                 f"{study:<7} {m['devices']:>3} {m['runs']:>6} {m['teacher_s']:>8.2f} "
                 f"{m['compile_s']:>9.2f} {m['run_s']:>7.2f} {m['episodes'] / m['run_s']:>11,.0f}"

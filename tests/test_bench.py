@@ -84,3 +84,8 @@ def test_speedups_divide_the_one_device_time_by_each_larger_counts():
     line = bench.speedups("more devices", times)
     assert line == "speed-up of more devices (run time on 1 / on n): drift 2: 1.88×, drift 4: 3.00×"
     assert bench.speedups("more threads", {"bias": {2: 1.0}}).endswith("none measured")
+
+
+def test_the_chunk_option_reaches_the_specs_and_defaults_to_the_configs():
+    assert [s.chunk for s in bench._specs("drift", 2, 20, chunk=10)] == [10]
+    assert [s.chunk for s in bench._specs("drift", 2, 20)] == [250]  # runs.chunk's default
