@@ -259,14 +259,14 @@ def test_random_and_fixed_start_teachers_share_one_training_program():
     from mtjax.engine import training
 
     base, key = mtjax.drift_run(), jax.random.key(3)
-    fixed = replace(mtjax.drift_specialists(), random_start=jnp.asarray(False))
     train_shared(key, mtjax.drift_specialists(), base, 20)
     compiled = training._train_shared.cache_size()
+    fixed = mtjax.bias_profiles()
     got = train_shared(key, fixed, base, 20)
     assert training._train_shared.cache_size() == compiled
     want = jax.jit(training.train_teachers, static_argnames=("episodes",))(key, fixed, base, 20)
     np.testing.assert_array_equal(got.q, want.q)
-    drawn = train_shared(key, mtjax.drift_specialists(), base, 20)
+    drawn = train_shared(key, replace(fixed, random_start=jnp.asarray(True)), base, 20)
     assert not np.array_equal(got.q, drawn.q)
 
 

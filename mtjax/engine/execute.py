@@ -323,11 +323,14 @@ def _record(out, chunk, positions: np.ndarray, at: int, n_episodes: int) -> Epis
     """
     if out is None:
         out = _allocate(chunk, len(positions), n_episodes)
+    # where any leaf's device share starts (a zero-size leaf can come back unsharded)
+    cuts = sorted({start for m in jax.tree.leaves(chunk) for start, _ in _pieces(m)})
+    stretches = _consecutive(positions, cuts)
 
     def put(o, m):
         pieces = _pieces(m)
         dest = o[:, at : at + pieces[0][1].shape[1]]
-        for first, stop, lane in _consecutive(positions, [start for start, _ in pieces]):
+        for first, stop, lane in stretches:
             start, piece = next(p for p in reversed(pieces) if p[0] <= lane)
             dest[first:stop] = piece[lane - start : lane - start + stop - first]
 
