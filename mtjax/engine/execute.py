@@ -323,18 +323,15 @@ def _record(out, chunk, positions: np.ndarray, at: int, n_episodes: int) -> Epis
     """
     if out is None:
         out = _allocate(chunk, len(positions), n_episodes)
-    # where any leaf's device share starts (a zero-size leaf can come back unsharded)
-    cuts = sorted({start for m in jax.tree.leaves(chunk) for start, _ in _pieces(m)})
+    shares = [_pieces(m) for m in jax.tree.leaves(chunk)]
+    # cut where any leaf's device share starts (a zero-size leaf can come back unsharded)
+    cuts = sorted({start for pieces in shares for start, _ in pieces})
     stretches = _consecutive(positions, cuts)
-
-    def put(o, m):
-        pieces = _pieces(m)
+    for o, pieces in zip(jax.tree.leaves(out), shares, strict=True):
         dest = o[:, at : at + pieces[0][1].shape[1]]
         for first, stop, lane in stretches:
             start, piece = next(p for p in reversed(pieces) if p[0] <= lane)
             dest[first:stop] = piece[lane - start : lane - start + stop - first]
-
-    jax.tree.map(put, out, chunk)
     return out
 
 
