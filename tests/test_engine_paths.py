@@ -230,6 +230,81 @@ def test_each_chunk_is_dispatched_before_the_host_takes_the_one_before(monkeypat
     np.testing.assert_array_equal(progress[-1].state.q, state.q)
 
 
+def test_after_chunk_follows_on_chunk_and_a_block_without_readers_makes_no_progress(
+    monkeypatch,
+):
+    """``after_chunk`` hears (block, next episode) after ``on_chunk`` for every chunk; with no
+    ``on_chunk`` no Progress is made (its copies of the chunk and the state are skipped), and
+    the results do not change."""
+    from mtjax.engine import execute
+
+    keys, params, teachers, want = case("bias")
+    copies = []
+    episodes = execute._episodes
+    monkeypatch.setattr(execute, "_episodes", lambda *a: copies.append(a[1:]) or episodes(*a))
+    events = []
+    got = run_block(
+        keys,
+        params,
+        teachers,
+        chunk=5,
+        block=3,
+        on_chunk=lambda p: events.append(("progress", p.block, p.next_episode)),
+        after_chunk=lambda b, e: events.append(("after", b, e)),
+    )
+    assert events == [
+        ("progress", 3, 5), ("after", 3, 5), ("progress", 3, 10), ("after", 3, 10),
+        ("progress", 3, 12), ("after", 3, 12),
+    ]  # fmt: skip
+    assert copies == [(0, 5), (5, 10), (10, 12)]
+    assert_same(got, want)
+    copies.clear()
+    ticks = []
+    got = run_block(keys, params, teachers, chunk=5, after_chunk=lambda b, e: ticks.append(e))
+    assert ticks == [5, 10, 12] and copies == []
+    assert_same(got, want)
+
+
+def test_a_grid_makes_progress_only_for_a_checkpoint_or_on_chunk(monkeypatch, tmp_path):
+    """``run_grid`` copies each chunk for a Progress only where a checkpoint saves it or the
+    caller's ``on_chunk`` reads it; the progress bar ticks either way, results are the same."""
+    from mtjax.engine import execute, study
+
+    made, ticks = [], []
+    episodes = execute._episodes
+    monkeypatch.setattr(execute, "_episodes", lambda *a: made.append(a[1]) or episodes(*a))
+    bar = study.tqdm
+    monkeypatch.setattr(study, "tqdm", lambda **kw: _Counting(bar(**kw), ticks))
+    base = mtjax.drift_run(n_episodes=12)
+    grid = functools.partial(mtjax.run_grid, base, {"rho": [0.5]}, seeds=2, chunk=5)
+    plain = grid()
+    assert made == [] and ticks == [1, 1, 1]
+    seen = []
+    read = grid(on_chunk=lambda p: seen.append(p.next_episode))
+    assert seen == [5, 10, 12] and made == [0, 5, 10]
+    made.clear()
+    saved = grid(checkpoint=tmp_path / "ckpt")
+    assert made == [0, 5, 10]
+    for other in (read, saved):
+        for name, values in plain.metrics.items():
+            np.testing.assert_array_equal(other.metrics[name], values)
+
+
+class _Counting:
+    """A progress bar that also notes each update's step in ``ticks``."""
+
+    def __init__(self, bar, ticks):
+        self.bar, self.ticks = bar, ticks
+
+    def update(self, n=1):
+        if n:
+            self.ticks.append(n)
+        return self.bar.update(n)
+
+    def close(self):
+        return self.bar.close()
+
+
 def test_shared_teachers_ignore_advice_and_selection_and_compile_once():
     """Teachers learn alone: bases that differ only in advice, selection, drift sequence or the
     profiles' names train the same teachers with one compiled program."""

@@ -378,6 +378,7 @@ def run_block(
     block: int = 0,
     resume: Progress | None = None,
     on_chunk: Callable[[Progress], None] | None = None,
+    after_chunk: Callable[[int, int], None] | None = None,
     group: int | None = None,
     stretch: int = STRETCH,
 ) -> tuple[RunState, EpisodeMetrics]:
@@ -397,7 +398,10 @@ def run_block(
       resume: a :class:`Progress` of this block to continue from, its ``metrics`` holding every
         episode done so far.
       on_chunk: called after every chunk with the block's :class:`Progress`, while the next
-        chunk runs; what it raises drops that next chunk.
+        chunk runs; what it raises drops that next chunk. Making the Progress costs a copy of
+        the chunk's metrics and the block's state: pass None where nothing reads it.
+      after_chunk: called after every chunk (after ``on_chunk``) with the block's index and
+        its next episode, as ``on_chunk`` is (a progress bar, a check for a signal): no copy.
       group: runs per device that step together (default :func:`group_for` the devices; 0 is
         every run of a device in one group; consecutive runs: configuration-major grids
         keep a configuration's seeds, which finish at similar times, together).
@@ -421,12 +425,14 @@ def run_block(
             state = _host_shard(state, lanes.runs)
 
     def taken(out, done: _Chunk):
-        """The host's share of a finished chunk: its metrics recorded, ``on_chunk`` told."""
+        """The host's share of a finished chunk: its metrics recorded, the callbacks told."""
         out = _record(out, done.metrics, lay.positions, done.first, n_episodes)
+        end = done.first + done.n
         if on_chunk is not None:
-            end = done.first + done.n
             chunk_metrics = _episodes(out, done.first, end)
             on_chunk(Progress(block, end, unplace(jax.device_get(done.state)), chunk_metrics))
+        if after_chunk is not None:
+            after_chunk(block, end)
         return out
 
     running = None

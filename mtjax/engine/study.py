@@ -382,12 +382,14 @@ def execute(
 
     saves = None if store is None else Behind(store.save, "mtjax-checkpoint")
 
-    def tick(p: Progress) -> None:
-        bar.update(1)
+    def told(p: Progress) -> None:
         if saves is not None:
             saves.submit(p)  # saved while the next chunk runs
         if on_chunk is not None:
             on_chunk(p)
+
+    def tick(block: int, next_episode: int) -> None:
+        bar.update(1)
         interrupt.check()  # a SIGTERM or Ctrl-C while the chunk ran: stop, it is saved
 
     def finished(b: Block) -> None:
@@ -408,7 +410,9 @@ def execute(
             resume=resume,
             chunk=grid.chunk,
             mesh=run_mesh(devices),
-            on_chunk=tick,
+            # a Progress copies the chunk: made only where a checkpoint or the caller reads it
+            on_chunk=told if saves is not None or on_chunk is not None else None,
+            after_chunk=tick,
         )
     bar.close()
 
