@@ -11,6 +11,11 @@ each ``--threads`` count, with mtjax's speed-up over it per study, per real step
 per core, all in this one invocation. Numba is optional (``pip install -e ".[numba]"``); without
 it the benchmark says so in one line and goes on.
 
+``--rounds R`` measures every mtjax child R times, the device counts alternating (1, 2, 1, 2,
+...), and the Numba peer's thread counts R times in its process, alternating too; the tables
+show each one's median run time, and a line per speed-up lists every round's. On a shared
+machine whose speed moves by ±10% within minutes, one round's ratio is a sample, not a figure.
+
 ``python -m benchmarks --stream 100000`` instead runs the drift grid with 100,000 runs (4,000
 seeds per configuration) through ``mtjax.stream_grid``, block by block to Parquet files, and
 prints its wall time, steps per second, disk use and peak memory (bounded by one block).
@@ -104,14 +109,15 @@ def measure(study: str, devices: int, seeds: int, episodes: int, chunk: int | No
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def numba_child(study: str, threads: list[int], seeds: int, episodes: int) -> dict:
+def numba_child(study: str, threads: list[int], seeds: int, episodes: int, rounds: int = 1) -> dict:
     """The Numba peer's whole ``study`` in this (fresh) process, at each thread count.
 
     The grid, seeds per configuration and teacher episodes are the mtjax study's (``_specs``),
     the teachers shared by all runs as there. Compile time is the first call of each kernel (the
     teacher trainer, then the students, on one episode; Numba compiles once whatever the thread
-    count); run time is a later call on the whole study. ``measure_numba`` points Numba's cache
-    at a new directory, so the compile is cold as in a researcher's first run.
+    count); run time is a later call on the whole study, the median of ``rounds`` calls at each
+    count (the counts alternating; all of them in ``runs_s``). ``measure_numba`` points Numba's
+    cache at a new directory, so the compile is cold as in a researcher's first run.
     """
     import numba
 
@@ -127,26 +133,31 @@ def numba_child(study: str, threads: list[int], seeds: int, episodes: int) -> di
     start = time.perf_counter()
     teacher_q = nl.train_teachers(study, 0, spec.teacher_episodes)
     out["teacher_s"] = time.perf_counter() - start
-    for n in threads:
-        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
-        start = time.perf_counter()
-        r = nl.study(study, teacher_q, rho, omega, sigma, episodes=episodes)
-        out["by_threads"][numba.get_num_threads()] = {
-            "run_s": time.perf_counter() - start,
-            "episodes": r["length"].size,
-            "steps": int(r["length"].sum()),
-        }
+    for _ in range(rounds):
+        for n in threads:
+            numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+            start = time.perf_counter()
+            r = nl.study(study, teacher_q, rho, omega, sigma, episodes=episodes)
+            run_s = time.perf_counter() - start
+            got = out["by_threads"].setdefault(
+                numba.get_num_threads(),
+                {"runs_s": [], "episodes": r["length"].size, "steps": int(r["length"].sum())},
+            )
+            got["runs_s"].append(run_s)
+    for got in out["by_threads"].values():
+        got["run_s"] = float(np.median(got["runs_s"]))
     out["numba"] = numba.__version__
     return out
 
 
-def measure_numba(study: str, threads: list[int], seeds: int, episodes: int) -> dict:
+def measure_numba(study: str, threads: list[int], seeds: int, episodes: int, rounds: int = 1):
     """:func:`numba_child` in a subprocess with a cold Numba cache in a temporary directory."""
     with tempfile.TemporaryDirectory() as cache:
         env = small_pages({**os.environ, "NUMBA_CACHE_DIR": cache})
         env.pop("NUMBA_NUM_THREADS", None)
         cmd = [sys.executable, "-m", "benchmarks", "--numba-child", study, "--threads"]
         cmd += [str(n) for n in threads] + ["--seeds", str(seeds), "--episodes", str(episodes)]
+        cmd += ["--rounds", str(rounds)]
         done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True, cwd=ROOT)
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -173,6 +184,26 @@ def speedups(what: str, times: dict[str, dict[int, float]]) -> str:
     return f"speed-up of {what} (run time on 1 / on n): " + (", ".join(parts) or "none measured")
 
 
+def round_speedups(what: str, rounds: dict[str, dict[int, list[float]]]) -> str:
+    """One line: each round's speed-up (``rounds``: study -> count -> run seconds per round),
+    the median's in :func:`speedups`."""
+    parts = [
+        f"{study} {n}: " + " ".join(f"{a / b:.2f}×" for a, b in zip(by[1], ts, strict=True))
+        for study, by in rounds.items()
+        if 1 in by
+        for n, ts in sorted(by.items())
+        if n > 1
+    ]
+    return f"  {what}, each round: " + ("; ".join(parts) or "none measured")
+
+
+def median_run(measured: list[dict]) -> dict:
+    """The first of one study's measurements, its run time the median of all of them (every
+    one in ``runs_s``)."""
+    runs = [m["run_s"] for m in measured]
+    return {**measured[0], "run_s": float(np.median(runs)), "runs_s": runs}
+
+
 def numba_peer(args, rows: dict, measure=measure_numba) -> None:
     """Times the Numba peer on the drift and bias studies and prints mtjax's speed-up over it.
 
@@ -186,7 +217,8 @@ def numba_peer(args, rows: dict, measure=measure_numba) -> None:
     if not have_numba():
         print('\nNumba peer: skipped, numba is not installed (pip install -e ".[numba]").')
         return
-    measured = {s: measure(s, args.threads, args.seeds, args.episodes) for s in studies}
+    rounds = getattr(args, "rounds", 1)
+    measured = {s: measure(s, args.threads, args.seeds, args.episodes, rounds) for s in studies}
     version = next(iter(measured.values()))["numba"]
     print(
         f"\nNumba peer (benchmarks/numba_loop.py, Numba {version}), the whole study in a fresh "
@@ -207,6 +239,16 @@ def numba_peer(args, rows: dict, measure=measure_numba) -> None:
         s: {int(n): t["run_s"] for n, t in m["by_threads"].items()} for s, m in measured.items()
     }
     print(speedups("more threads", threads))
+    if rounds > 1:
+        print(
+            round_speedups(
+                "more threads",
+                {
+                    s: {int(n): t["runs_s"] for n, t in m["by_threads"].items()}
+                    for s, m in measured.items()
+                },
+            )
+        )
     print("\nmtjax against the Numba peer (peer time / mtjax time; > 1: mtjax is faster):")
     print(
         f"{'study':<7} {'dev':>3} {'thr':>3} {'per study':>9} {'per step':>9} {'per step·core':>13}"
@@ -223,6 +265,15 @@ def numba_peer(args, rows: dict, measure=measure_numba) -> None:
                     f"{nb_step / jx_step:>8.2f}× {per_core:>12.2f}×",
                     flush=True,
                 )
+
+
+def _row(study: str, m: dict) -> str:
+    """A line of mtjax's table: one study on one device count."""
+    return (
+        f"{study:<7} {m['devices']:>3} {m['runs']:>6} {m['teacher_s']:>8.2f} "
+        f"{m['compile_s']:>9.2f} {m['run_s']:>7.2f} {m['episodes'] / m['run_s']:>11,.0f}"
+        f" {m['steps'] / m['run_s']:>11,.0f} {m['peak_rss_mb']:>8.0f}"
+    )
 
 
 def spread(n: int, runs: int, rng: np.random.Generator) -> np.ndarray:
@@ -354,6 +405,13 @@ def main(argv=None) -> None:
         default=[os.cpu_count() or 1, 1],
         help="thread counts of the Numba peer (drift and bias)",
     )
+    ap.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="measure mtjax's children and the Numba peer's runs this many times, alternating; "
+        "the tables show medians",
+    )
     ap.add_argument("--child", choices=STUDIES, help=argparse.SUPPRESS)
     ap.add_argument("--numba-child", choices=NUMBA_STUDIES, help=argparse.SUPPRESS)
     ap.add_argument(
@@ -371,30 +429,49 @@ def main(argv=None) -> None:
         print(json.dumps(child(args.child, args.devices[0], args.seeds, args.episodes, args.chunk)))
         return
     if args.numba_child:
-        print(json.dumps(numba_child(args.numba_child, args.threads, args.seeds, args.episodes)))
+        peer = numba_child(args.numba_child, args.threads, args.seeds, args.episodes, args.rounds)
+        print(json.dumps(peer))
         return
     print(f"machine: {machine()}")
     chunks = f", mtjax in chunks of {args.chunk} episodes" if args.chunk else ""
-    print(f"scale: {args.seeds} seeds per configuration × {args.episodes} episodes{chunks}\n")
-    rows, rng = {}, np.random.default_rng(0)
+    rounds = f", medians of {args.rounds} alternating rounds" if args.rounds > 1 else ""
+    print(
+        f"scale: {args.seeds} seeds per configuration × {args.episodes} episodes{chunks}{rounds}\n"
+    )
+    rng = np.random.default_rng(0)
     head = (
         f"{'study':<7} {'dev':>3} {'runs':>6} {'teach s':>8} {'compile s':>9} {'run s':>7} "
         f"{'episodes/s':>11} {'steps/s':>11} {'peak MB':>8}"
     )
     print(head)
-    for study in args.studies:
-        for d in dict.fromkeys(args.devices):
-            m = rows[study, d] = measure(study, d, args.seeds, args.episodes, args.chunk)
-            print(
-                f"{study:<7} {m['devices']:>3} {m['runs']:>6} {m['teacher_s']:>8.2f} "
-                f"{m['compile_s']:>9.2f} {m['run_s']:>7.2f} {m['episodes'] / m['run_s']:>11,.0f}"
-                f" {m['steps'] / m['run_s']:>11,.0f} {m['peak_rss_mb']:>8.0f}",
-                flush=True,
-            )
+    measured = {}
+    for r in range(args.rounds):
+        if args.rounds > 1:
+            print(f"round {r + 1}:")
+        for study in args.studies:
+            for d in dict.fromkeys(args.devices):
+                m = measure(study, d, args.seeds, args.episodes, args.chunk)
+                measured.setdefault((study, d), []).append(m)
+                print(_row(study, m), flush=True)
+    rows = {key: median_run(ms) for key, ms in measured.items()}
+    if args.rounds > 1:
+        print("medians:")
+        for (study, _), m in rows.items():
+            print(_row(study, m))
     devices = {
         s: {rows[s, d]["devices"]: rows[s, d]["run_s"] for d in args.devices} for s in args.studies
     }
     print(speedups("more devices", devices))
+    if args.rounds > 1:
+        print(
+            round_speedups(
+                "more devices",
+                {
+                    s: {rows[s, d]["devices"]: rows[s, d]["runs_s"] for d in args.devices}
+                    for s in args.studies
+                },
+            )
+        )
     print(
         f"\nNumPy loop, {args.numpy_runs} runs per experiment spread over its grid's "
         "configurations (teacher training excluded):"

@@ -89,3 +89,33 @@ def test_speedups_divide_the_one_device_time_by_each_larger_counts():
 def test_the_chunk_option_reaches_the_specs_and_defaults_to_the_configs():
     assert [s.chunk for s in bench._specs("drift", 2, 20, chunk=10)] == [10]
     assert [s.chunk for s in bench._specs("drift", 2, 20)] == [250]  # runs.chunk's default
+
+
+def test_round_speedups_list_every_rounds_ratio_and_median_run_takes_the_median():
+    line = bench.round_speedups("more devices", {"drift": {1: [3.0, 3.3], 2: [1.5, 2.0]}})
+    assert line == "  more devices, each round: drift 2: 2.00× 1.65×"
+    row = bench.median_run([{"run_s": 3.0, "steps": 9}, {"run_s": 1.0}, {"run_s": 2.0}])
+    assert row == {"run_s": 2.0, "steps": 9, "runs_s": [3.0, 1.0, 2.0]}
+
+
+def test_rounds_alternate_the_device_counts_and_the_tables_show_medians(monkeypatch, capsys):
+    """``--rounds 3``: mtjax's children run 1, 2, 1, 2, 1, 2 devices in turn; the speed-up
+    line is the medians' and the next line each round's."""
+    calls, times = [], {1: iter([3.0, 3.6, 3.3]), 2: iter([1.5, 2.0, 1.6])}
+
+    def measure(study, devices, *_):
+        calls.append(devices)
+        run_s = next(times[devices])
+        return dict(devices=devices, runs=10, teacher_s=0.0, compile_s=1.0, run_s=run_s,
+                    episodes=100, steps=1000, peak_rss_mb=1.0)  # fmt: skip
+
+    monkeypatch.setattr(bench, "measure", measure)
+    monkeypatch.setattr(bench, "numpy_sample", lambda *_: dict(s_per_run=1.0, s_per_step=0.01))
+    monkeypatch.setattr(bench, "numba_peer", lambda *_: None)
+    bench.main(["--studies", "drift", "--devices", "1", "2", "--rounds", "3", "--quick"])
+    out = capsys.readouterr().out.splitlines()
+    assert calls == [1, 2, 1, 2, 1, 2]
+    assert "speed-up of more devices (run time on 1 / on n): drift 2: 2.06×" in out  # 3.3 / 1.6
+    assert "  more devices, each round: drift 2: 2.00× 1.80× 2.06×" in out
+    medians = out[out.index("medians:") + 1].split()
+    assert medians[:2] == ["drift", "1"] and medians[5] == "3.30"
