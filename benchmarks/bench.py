@@ -150,7 +150,9 @@ def numba_child(study: str, threads: list[int], seeds: int, episodes: int, round
     return out
 
 
-def measure_numba(study: str, threads: list[int], seeds: int, episodes: int, rounds: int = 1):
+def measure_numba(
+    study: str, threads: list[int], seeds: int, episodes: int, rounds: int = 1
+) -> dict:
     """:func:`numba_child` in a subprocess with a cold Numba cache in a temporary directory."""
     with tempfile.TemporaryDirectory() as cache:
         env = small_pages({**os.environ, "NUMBA_CACHE_DIR": cache})
@@ -217,7 +219,7 @@ def numba_peer(args, rows: dict, measure=measure_numba) -> None:
     if not have_numba():
         print('\nNumba peer: skipped, numba is not installed (pip install -e ".[numba]").')
         return
-    rounds = getattr(args, "rounds", 1)
+    rounds = args.rounds
     measured = {s: measure(s, args.threads, args.seeds, args.episodes, rounds) for s in studies}
     version = next(iter(measured.values()))["numba"]
     print(
@@ -420,6 +422,8 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default="bench_stream", help="--stream's output directory")
     ap.add_argument("--block", type=int, default=1250, help="runs per block with --stream")
     args = ap.parse_args(argv)
+    if args.rounds < 1:
+        ap.error(f"--rounds must be at least 1, got {args.rounds}")
     if args.stream:
         print(json.dumps(stream(args.stream, args.out, args.block, args.episodes)))
         return

@@ -26,7 +26,7 @@ def test_spread_visits_configurations_evenly(n, runs):
 
 
 def _args(**kw):
-    defaults = dict(studies=["drift", "bias", "paper"], threads=[2, 1], devices=[1, 2])
+    defaults = dict(studies=["drift", "bias", "paper"], threads=[2, 1], devices=[1, 2], rounds=1)
     return argparse.Namespace(**{**defaults, "seeds": 5, "episodes": 200, **kw})
 
 
@@ -119,3 +119,11 @@ def test_rounds_alternate_the_device_counts_and_the_tables_show_medians(monkeypa
     assert "  more devices, each round: drift 2: 2.00× 1.80× 2.06×" in out
     medians = out[out.index("medians:") + 1].split()
     assert medians[:2] == ["drift", "1"] and medians[5] == "3.30"
+
+
+def test_rounds_below_one_are_refused_before_anything_runs(monkeypatch, capsys):
+    monkeypatch.setattr(bench, "measure", lambda *_: pytest.fail("nothing may run"))
+    with pytest.raises(SystemExit) as stop:
+        bench.main(["--rounds", "0"])
+    assert stop.value.code == 2
+    assert "--rounds must be at least 1, got 0" in capsys.readouterr().err
