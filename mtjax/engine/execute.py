@@ -400,8 +400,9 @@ def run_block(
       on_chunk: called after every chunk with the block's :class:`Progress`, while the next
         chunk runs; what it raises drops that next chunk. Making the Progress costs a copy of
         the chunk's metrics and the block's state: pass None where nothing reads it.
-      after_chunk: called after every chunk (after ``on_chunk``) with the block's index and
-        its next episode, as ``on_chunk`` is (a progress bar, a check for a signal): no copy.
+      after_chunk: called after every chunk, after ``on_chunk``, with the block's index and
+        its next episode; what it raises drops the next chunk, as for ``on_chunk``. It costs
+        no copy: for a progress bar or a check for a signal.
       group: runs per device that step together (default :func:`group_for` the devices; 0 is
         every run of a device in one group; consecutive runs: configuration-major grids
         keep a configuration's seeds, which finish at similar times, together).
