@@ -199,6 +199,16 @@ def round_speedups(what: str, rounds: dict[str, dict[int, list[float]]]) -> str:
     return f"  {what}, each round: " + ("; ".join(parts) or "none measured")
 
 
+def speedup_lines(what: str, rounds: dict[str, dict[int, list[float]]]) -> str:
+    """:func:`speedups` of the median run times, and :func:`round_speedups` below it where there
+    was more than one round (``rounds``: study -> count -> run seconds per round)."""
+    medians = {s: {n: float(np.median(ts)) for n, ts in by.items()} for s, by in rounds.items()}
+    lines = [speedups(what, medians)]
+    if any(len(ts) > 1 for by in rounds.values() for ts in by.values()):
+        lines.append(round_speedups(what, rounds))
+    return "\n".join(lines)
+
+
 def median_run(measured: list[dict]) -> dict:
     """The first of one study's measurements, its run time the median of all of them (every
     one in ``runs_s``)."""
@@ -219,8 +229,9 @@ def numba_peer(args, rows: dict, measure=measure_numba) -> None:
     if not have_numba():
         print('\nNumba peer: skipped, numba is not installed (pip install -e ".[numba]").')
         return
-    rounds = args.rounds
-    measured = {s: measure(s, args.threads, args.seeds, args.episodes, rounds) for s in studies}
+    measured = {
+        s: measure(s, args.threads, args.seeds, args.episodes, args.rounds) for s in studies
+    }
     version = next(iter(measured.values()))["numba"]
     print(
         f"\nNumba peer (benchmarks/numba_loop.py, Numba {version}), the whole study in a fresh "
@@ -238,19 +249,9 @@ def numba_peer(args, rows: dict, measure=measure_numba) -> None:
                 f"{t['steps'] / t['run_s']:>11,.0f} {t['run_s'] * int(n) / t['steps'] * 1e9:>12.1f}"
             )
     threads = {
-        s: {int(n): t["run_s"] for n, t in m["by_threads"].items()} for s, m in measured.items()
+        s: {int(n): t["runs_s"] for n, t in m["by_threads"].items()} for s, m in measured.items()
     }
-    print(speedups("more threads", threads))
-    if rounds > 1:
-        print(
-            round_speedups(
-                "more threads",
-                {
-                    s: {int(n): t["runs_s"] for n, t in m["by_threads"].items()}
-                    for s, m in measured.items()
-                },
-            )
-        )
+    print(speedup_lines("more threads", threads))
     print("\nmtjax against the Numba peer (peer time / mtjax time; > 1: mtjax is faster):")
     print(
         f"{'study':<7} {'dev':>3} {'thr':>3} {'per study':>9} {'per step':>9} {'per step·core':>13}"
@@ -463,19 +464,9 @@ def main(argv=None) -> None:
         for (study, _), m in rows.items():
             print(_row(study, m))
     devices = {
-        s: {rows[s, d]["devices"]: rows[s, d]["run_s"] for d in args.devices} for s in args.studies
+        s: {rows[s, d]["devices"]: rows[s, d]["runs_s"] for d in args.devices} for s in args.studies
     }
-    print(speedups("more devices", devices))
-    if args.rounds > 1:
-        print(
-            round_speedups(
-                "more devices",
-                {
-                    s: {rows[s, d]["devices"]: rows[s, d]["runs_s"] for d in args.devices}
-                    for s in args.studies
-                },
-            )
-        )
+    print(speedup_lines("more devices", devices))
     print(
         f"\nNumPy loop, {args.numpy_runs} runs per experiment spread over its grid's "
         "configurations (teacher training excluded):"

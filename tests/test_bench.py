@@ -45,8 +45,8 @@ def test_numba_peer_without_numba_says_so_in_one_line_and_goes_on(monkeypatch, c
 def test_numba_peer_ratios(monkeypatch, capsys):
     """Per study, per real step and per step per core, peer over mtjax, for each pairing."""
     monkeypatch.setattr(bench, "have_numba", lambda: True)
-    by_threads = {"2": dict(run_s=2.0, episodes=1000, steps=40_000)}
-    by_threads["1"] = dict(run_s=4.0, episodes=1000, steps=40_000)
+    by_threads = {"2": dict(run_s=2.0, runs_s=[2.0], episodes=1000, steps=40_000)}
+    by_threads["1"] = dict(run_s=4.0, runs_s=[4.0], episodes=1000, steps=40_000)
     peer = dict(numba="0.0", runs=5, teacher_s=0.1, compile_s=6.0, by_threads=by_threads)
     rows = {("drift", 2): dict(run_s=4.0, steps=20_000, devices=2)}
     bench.numba_peer(_args(studies=["drift"], devices=[2]), rows, measure=lambda *_: peer)
