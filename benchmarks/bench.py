@@ -329,16 +329,32 @@ def numpy_sample(spec, runs: int, episodes: int, rng: np.random.Generator) -> di
     return {"s_per_run": seconds / runs, "s_per_step": seconds / steps}
 
 
+# The widest x86 vector extension first: XLA's CPU code for the step loop runs 16 lanes to a
+# vector with AVX-512 and 8 with AVX2, so figures from the two are not comparable.
+VECTOR_FLAGS = (("avx512f", "AVX-512"), ("avx2", "AVX2"), ("avx", "AVX"), ("sse4_2", "SSE4.2"))
+
+
+def cpu_of(cpuinfo: str) -> tuple[str | None, str | None]:
+    """The model name and the widest vector extension that a ``/proc/cpuinfo`` text names."""
+    fields = [line.split(":", 1) for line in cpuinfo.splitlines() if ":" in line]
+    names = [v.strip() for k, v in fields if k.strip() == "model name"]
+    flags = next((set(v.split()) for k, v in fields if k.strip() in ("flags", "Features")), set())
+    vector = next((name for flag, name in VECTOR_FLAGS if flag in flags), None)
+    return (names[0] if names else None), vector
+
+
 def machine() -> str:
     import jax
 
-    cpu = platform.processor() or platform.machine()
-    with open("/proc/cpuinfo") as f:
-        names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
-    cpu = names[0] if names else cpu
+    try:
+        with open("/proc/cpuinfo") as f:
+            name, vector = cpu_of(f.read())
+    except OSError:  # not Linux
+        name, vector = None, None
+    cpu = name or platform.processor() or platform.machine()
     return (
-        f"{cpu}; {os.cpu_count()} cores; JAX {jax.__version__} "
-        f"({jax.default_backend()}); Python {platform.python_version()}"
+        f"{cpu}{f' ({vector})' if vector else ''}; {os.cpu_count()} cores; "
+        f"JAX {jax.__version__} ({jax.default_backend()}); Python {platform.python_version()}"
     )
 
 

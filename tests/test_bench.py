@@ -127,3 +127,21 @@ def test_rounds_below_one_are_refused_before_anything_runs(monkeypatch, capsys):
         bench.main(["--rounds", "0"])
     assert stop.value.code == 2
     assert "--rounds must be at least 1, got 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "flags, vector",
+    [
+        ("fpu sse4_2 avx avx2 avx512f avx512bw", "AVX-512"),
+        ("fpu sse4_2 avx fma avx2 bmi2", "AVX2"),
+        ("fpu sse4_2", "SSE4.2"),
+        ("fp asimd evtstrm", None),
+    ],
+)
+def test_the_machine_line_names_the_widest_vector_extension(flags, vector):
+    text = f"processor\t: 0\nmodel name\t: Some CPU\nflags\t\t: {flags}\n\nprocessor\t: 1\n"
+    assert bench.cpu_of(text) == ("Some CPU", vector)
+
+
+def test_a_cpuinfo_without_a_model_name_gives_none():
+    assert bench.cpu_of("processor\t: 0\nFeatures\t: fp asimd\n") == (None, None)
