@@ -173,16 +173,17 @@ def have_numba() -> bool:
     return True
 
 
+def _against_one(by_study: dict[str, dict[int, object]]):
+    """(study, n, value on 1, value on n) for each larger count of each study that has a 1."""
+    for study, by in by_study.items():
+        if 1 in by:
+            yield from ((study, n, by[1], v) for n, v in sorted(by.items()) if n > 1)
+
+
 def speedups(what: str, times: dict[str, dict[int, float]]) -> str:
     """One line: each study's run time on 1 device or thread over its time on each larger count
     (``times``: study -> count -> run seconds); studies without a count of 1 are left out."""
-    parts = [
-        f"{study} {n}: {by[1] / t:.2f}×"
-        for study, by in times.items()
-        if 1 in by
-        for n, t in sorted(by.items())
-        if n > 1
-    ]
+    parts = [f"{study} {n}: {one / t:.2f}×" for study, n, one, t in _against_one(times)]
     return f"speed-up of {what} (run time on 1 / on n): " + (", ".join(parts) or "none measured")
 
 
@@ -190,11 +191,8 @@ def round_speedups(what: str, rounds: dict[str, dict[int, list[float]]]) -> str:
     """One line: each round's speed-up (``rounds``: study -> count -> run seconds per round),
     the median's in :func:`speedups`."""
     parts = [
-        f"{study} {n}: " + " ".join(f"{a / b:.2f}×" for a, b in zip(by[1], ts, strict=True))
-        for study, by in rounds.items()
-        if 1 in by
-        for n, ts in sorted(by.items())
-        if n > 1
+        f"{study} {n}: " + " ".join(f"{a / b:.2f}×" for a, b in zip(ones, ts, strict=True))
+        for study, n, ones, ts in _against_one(rounds)
     ]
     return f"  {what}, each round: " + ("; ".join(parts) or "none measured")
 
