@@ -327,9 +327,16 @@ def numpy_sample(spec, runs: int, episodes: int, rng: np.random.Generator) -> di
     return {"s_per_run": seconds / runs, "s_per_step": seconds / steps}
 
 
-# The widest x86 vector extension first: XLA's CPU code for the step loop runs 16 lanes to a
-# vector with AVX-512 and 8 with AVX2, so figures from the two are not comparable.
-VECTOR_FLAGS = (("avx512f", "AVX-512"), ("avx2", "AVX2"), ("avx", "AVX"), ("sse4_2", "SSE4.2"))
+# The widest vector extension first (x86, then Arm): XLA's CPU code for the step loop runs 16
+# lanes to a vector with AVX-512 and 8 with AVX2, so figures from the two are not comparable.
+VECTOR_FLAGS = (
+    ("avx512f", "AVX-512"),
+    ("avx2", "AVX2"),
+    ("avx", "AVX"),
+    ("sse4_2", "SSE4.2"),
+    ("sve", "SVE"),
+    ("asimd", "NEON"),
+)
 
 
 def cpu_of(cpuinfo: str) -> tuple[str | None, str | None]:

@@ -135,7 +135,9 @@ def test_rounds_below_one_are_refused_before_anything_runs(monkeypatch, capsys):
         ("fpu sse4_2 avx avx2 avx512f avx512bw", "AVX-512"),
         ("fpu sse4_2 avx fma avx2 bmi2", "AVX2"),
         ("fpu sse4_2", "SSE4.2"),
-        ("fp asimd evtstrm", None),
+        ("fp asimd evtstrm sve", "SVE"),
+        ("fp asimd evtstrm", "NEON"),
+        ("fpu vme de", None),
     ],
 )
 def test_the_machine_line_names_the_widest_vector_extension(flags, vector):
@@ -143,5 +145,5 @@ def test_the_machine_line_names_the_widest_vector_extension(flags, vector):
     assert bench.cpu_of(text) == ("Some CPU", vector)
 
 
-def test_a_cpuinfo_without_a_model_name_gives_none():
-    assert bench.cpu_of("processor\t: 0\nFeatures\t: fp asimd\n") == (None, None)
+def test_an_arm_cpuinfo_without_a_model_name_gives_its_vectors_only():
+    assert bench.cpu_of("processor\t: 0\nFeatures\t: fp asimd\n") == (None, "NEON")
