@@ -14,7 +14,7 @@ it the benchmark says so in one line and goes on.
 ``--rounds R`` measures every mtjax child R times, the device counts alternating (1, 2, 1, 2,
 ...), and the Numba peer's thread counts R times in its process, alternating too; the tables
 show each one's median run time, and a line per speed-up lists every round's. On a shared
-machine whose speed moves by ±10% within minutes, one round's ratio is a sample, not a figure.
+machine whose speed moves by 10–25% within minutes, one round's ratio is a sample, not a figure.
 
 ``python -m benchmarks --stream 100000`` instead runs the drift grid with 100,000 runs (4,000
 seeds per configuration) through ``mtjax.stream_grid``, block by block to Parquet files, and
