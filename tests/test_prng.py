@@ -1,4 +1,4 @@
-"""mtjax.engine.prng draws, one element at a time, exactly what jax.random draws in bulk."""
+"""mtjax.engine.prng draws, an element or a block at a time, what jax.random draws in bulk."""
 
 from __future__ import annotations
 
@@ -52,6 +52,15 @@ def test_split_one_equals_jax_random_split(key, n):
     want = jax.random.key_data(jax.random.split(key, n))
     for i in range(n):
         np.testing.assert_array_equal(np.asarray(prng.split_one(prng.words(key), i)), want[i])
+
+
+@pytest.mark.parametrize("shape", [(1,), (8,), (3, 4)])
+def test_block_bits_are_the_words_of_jax_randoms_split(key, shape):
+    n = int(np.prod(shape))
+    want = np.asarray(jax.random.key_data(jax.random.split(key, n))).reshape(*shape, 2)
+    counter = jnp.arange(n, dtype=jnp.uint32).reshape(shape)
+    x0, x1 = jax.jit(prng.block_bits)(prng.words(key), counter)
+    np.testing.assert_array_equal(np.stack([x0, x1], axis=-1), want)
 
 
 def test_a_key_of_another_implementation_gives_a_deterministic_stream():

@@ -133,6 +133,17 @@ def test_goal_noise_per_step_or_per_episode(per_episode):
     assert np.all(np.asarray(noise.uniforms) >= 0) and np.all(np.asarray(noise.uniforms) < 1)
 
 
+def test_an_episodes_uniforms_are_the_words_of_its_uniform_keys_split():
+    """Column 2j + w of step t is word w of block 4t + j: ``split(k_uniform, 4·max_steps)``."""
+    params, key = mtjax.drift_run(), jax.random.key(4)
+    noise = jax.jit(draw_noise, static_argnums=2)(key, params, False)
+    k_uniform = jax.random.split(key, 3)[1]
+    words = np.asarray(jax.random.key_data(jax.random.split(k_uniform, 4 * 100)))
+    bits = words.reshape(100, 8)[:, :7]
+    want = ((bits >> np.uint32(9)) | np.uint32(0x3F800000)).view(np.float32) - np.float32(1)
+    np.testing.assert_array_equal(np.asarray(noise.uniforms), want)
+
+
 # --- trained teachers --------------------------------------------------------------------------
 
 

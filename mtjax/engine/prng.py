@@ -5,6 +5,8 @@ default since JAX 0.5), element ``i`` of ``jax.random.uniform(key, shape)`` is a
 the key and the flat index ``i``: ``threefry2x32(key, (0, i))``, its two words xor-ed. So any one
 element can be computed alone, and a kernel can draw step ``t``'s numbers when it reaches step
 ``t`` instead of drawing a whole episode's block up front and paying for the steps it never takes.
+Where two numbers are wanted, :func:`block_bits` gives both words of one block (those of
+``jax.random.split``) for one hash.
 
 The hash is written out here because JAX lowers its own ``threefry2x32`` on CPU as a rolled
 five-iteration loop; unrolled, XLA fuses it with its consumers into one elementwise loop, which
@@ -85,6 +87,20 @@ def split_one(key: Array, i: int) -> Array:
     """Subkey ``i`` of ``jax.random.split(key, n)`` (any ``n > i``) on raw words."""
     x0, x1 = threefry2x32(key, jnp.uint32(0), jnp.uint32(i))
     return jnp.stack([x0, x1], axis=-1)
+
+
+def block_bits(key: Array, counter: Array) -> tuple[Array, Array]:
+    """Both uint32 words of block ``(0, counter)``: those of ``jax.random.split(key, n)[counter]``.
+
+    XLA on CPU fuses each output of an elementwise expression on its own, so the two words taken
+    as two outputs cost two hashes. A variadic reduce over an axis of length 2 whose second row
+    is zero puts both words in one loop body, and the hash is computed once for the pair.
+    """
+    x0, x1 = threefry2x32(key, jnp.zeros_like(counter, jnp.uint32), counter.astype(jnp.uint32))
+    first = (jnp.arange(2, dtype=jnp.uint32) == 0).reshape(2, *(1,) * x0.ndim)
+    pair = tuple(jnp.where(first, x[None], np.uint32(0)) for x in (x0, x1))
+    zero = (np.uint32(0), np.uint32(0))
+    return jax.lax.reduce(pair, zero, lambda a, b: (a[0] | b[0], a[1] | b[1]), (0,))
 
 
 def bits(key: Array, counter: Array) -> Array:

@@ -25,9 +25,9 @@ from mtjax.engine.metrics import COUNTERS, StepFacts
 from mtjax.engine.rollout import (
     CONSULT,
     EXPLORE,
-    N_UNIFORMS,
     OWN_TIE,
     RANDOM_ACTION,
+    STEP_BLOCKS,
     EpisodeMetrics,
     RunParams,
     RunState,
@@ -59,11 +59,11 @@ def _rule_uniforms(
     """The uniforms at ``positions`` of the step's plan, from the bulk-drawn block and extras."""
     values = []
     for k in positions:
-        stride, offset = plan.stride[k], plan.offset[k]
-        if stride == N_UNIFORMS:  # a column of the block
-            values.append(noise_row[offset])
+        offset, word = plan.offset[k], plan.word[k]
+        if offset < STEP_BLOCKS:  # a column of the block
+            values.append(noise_row[2 * offset + word])
         else:  # after the block: extra uniform j of this step
-            values.append(extra_row[offset - steps * N_UNIFORMS])
+            values.append(extra_row[2 * (offset - steps * STEP_BLOCKS) + word])
     return jnp.stack(values) if values else jnp.zeros((0,), jnp.float32)
 
 

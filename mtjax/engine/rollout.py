@@ -33,9 +33,11 @@ from mtjax.engine.metrics import COUNTERS, StepFacts
 
 # Columns of an episode's (max_steps, N_UNIFORMS) block of uniforms. The advice rule's first
 # uniforms are RIGHT and TEACHER_TIE, the selection rule's first is SELECT_TIE; uniforms a rule
-# declares beyond those follow the block (see ``uniform_plan``).
+# declares beyond those follow the block (see ``uniform_plan``). Columns 2j and 2j + 1 of step t
+# are the two words of threefry block STEP_BLOCKS·t + j of the episode's uniform key.
 EXPLORE, RANDOM_ACTION, OWN_TIE, CONSULT, RIGHT, TEACHER_TIE, SELECT_TIE = range(7)
 N_UNIFORMS = 7
+STEP_BLOCKS = (N_UNIFORMS + 1) // 2
 ADVICE_COLUMNS, SELECTION_COLUMNS = (RIGHT, TEACHER_TIE), (SELECT_TIE,)
 
 # Words of a row of an episode table (see ``episode_table``).
@@ -113,16 +115,22 @@ def draw_noise(key: PRNGKey, params: RunParams, goal_noise: bool) -> EpisodeNois
     """All of an episode's random numbers as blocks: what the step loop draws step by step."""
     k_start, k_uniform, k_goal = _episode_keys(key)
     steps = params.env.max_steps
-    counters = jnp.arange(steps * N_UNIFORMS, dtype=jnp.uint32).reshape(steps, N_UNIFORMS)
     offset = jnp.zeros((steps, 2), jnp.float32)
     if goal_noise:
         t = jnp.arange(steps, dtype=jnp.int32)[:, None]
         offset = _goal_offset(k_goal, t, params.advice.sigma_per_episode)
     start = prng.uniform(k_start, jnp.uint32(0))
-    n_extra = uniform_plan(params, True).n_extra
-    extra = jnp.arange(steps * n_extra, dtype=jnp.uint32).reshape(steps, n_extra)
-    extra = prng.uniform(k_uniform, extra + np.uint32(steps * N_UNIFORMS))
-    return EpisodeNoise(start, prng.uniform(k_uniform, counters), offset, extra)
+    uniforms = _block_rows(k_uniform, 0, steps, N_UNIFORMS)
+    extra = _block_rows(k_uniform, steps * STEP_BLOCKS, steps, uniform_plan(params, True).n_extra)
+    return EpisodeNoise(start, uniforms, offset, extra)
+
+
+def _block_rows(key: Array, first: int, steps: int, n: int) -> Array:
+    """(steps, n) float32: row ``t`` holds the words of blocks ``first + t·⌈n/2⌉ + j``, in order."""
+    per_row = (n + 1) // 2
+    x0, x1 = prng.block_bits(key, np.uint32(first) + jnp.arange(steps * per_row, dtype=jnp.uint32))
+    words = jnp.stack([x0, x1], axis=-1).reshape(steps, 2 * per_row)[:, :n]
+    return prng.to_uniform(words)
 
 
 def _episode_keys(key: PRNGKey) -> tuple[Array, Array, Array]:
@@ -229,22 +237,27 @@ def lane_uniforms(now: Array, t: Array, params: RunParams, with_teachers: bool) 
     ``now`` is (..., TABLE_WORDS) and ``t`` (...): one run, or a batch of lanes with the lane
     axis last in the result, (len(plan.offset), lanes). Drawn that way outside the ``vmap`` of
     the step (``execute.play_lanes``), the hash runs along the lanes, whole vectors of them;
-    under the ``vmap`` it ran along one lane's few uniforms, lane after lane.
+    under the ``vmap`` it ran along one lane's few uniforms, lane after lane. Each block the plan
+    reads is hashed once for both of its words (:func:`mtjax.engine.prng.block_bits`).
     """
     plan = uniform_plan(params, with_teachers)
+    blocks = sorted(set(zip(plan.stride, plan.offset, strict=True)))
     lanes = (1,) * jnp.ndim(t)
-    stride = jnp.asarray(plan.stride, jnp.int32).reshape(-1, *lanes)
-    offset = jnp.asarray(plan.offset, jnp.int32).reshape(-1, *lanes)
+    stride = jnp.asarray([b[0] for b in blocks], jnp.int32).reshape(-1, *lanes)
+    offset = jnp.asarray([b[1] for b in blocks], jnp.int32).reshape(-1, *lanes)
     key = now[None, ..., K_UNIFORM : K_UNIFORM + 2]
-    return prng.uniform(key, (t * stride + offset).astype(jnp.uint32))
+    pair = prng.block_bits(key, (t * stride + offset).astype(jnp.uint32))
+    cols = zip(plan.stride, plan.offset, plan.word, strict=True)
+    return prng.to_uniform(jnp.stack([pair[w][blocks.index((s, o))] for s, o, w in cols]))
 
 
 class UniformPlan(NamedTuple):
-    """The uniforms a program draws per step (static): the ``k``-th is element
-    ``t * stride[k] + offset[k]`` of the episode's stream at step ``t``."""
+    """The uniforms a program draws per step (static): at step ``t`` the ``k``-th is word
+    ``word[k]`` of block ``t * stride[k] + offset[k]`` of the episode's uniform key."""
 
     stride: tuple[int, ...]
     offset: tuple[int, ...]
+    word: tuple[int, ...]
     student: tuple[int, int, int | None]  # explore, random action, greedy tie
     consult: int | None  # the availability coin
     advice: tuple[int, ...]  # the advice rule's uniforms
@@ -259,11 +272,11 @@ def uniform_plan(params: RunParams, with_teachers: bool) -> UniformPlan:
     of the (max_steps, N_UNIFORMS) block, so what one rule declares never moves another's
     stream; a rule's uniforms beyond its columns follow the block, ``n_extra`` per step.
     """
-    cols: list[tuple[int, int]] = []  # (stride, offset), in the order of the step's vector
+    cols: list[tuple[int, int, int]] = []  # (stride, offset, word), in the step's vector's order
     extras: list[int] = []
 
     def block(col: int) -> int:
-        cols.append((N_UNIFORMS, col))
+        cols.append((STEP_BLOCKS, col // 2, col % 2))
         return len(cols) - 1
 
     def rule(n: int, reserved: tuple[int, ...]) -> tuple[int, ...]:
@@ -272,7 +285,7 @@ def uniform_plan(params: RunParams, with_teachers: bool) -> UniformPlan:
                 block(reserved[k])
             else:
                 extras.append(len(cols))
-                cols.append((0, 0))  # set below, once n_extra is known
+                cols.append((0, 0, 0))  # set below, once n_extra is known
         return tuple(range(len(cols) - n, len(cols)))
 
     ties = params.agent.random_ties
@@ -282,10 +295,11 @@ def uniform_plan(params: RunParams, with_teachers: bool) -> UniformPlan:
         consult = block(CONSULT)
         advice = rule(params.advice.rule.uniforms, ADVICE_COLUMNS)
         selection = rule(params.selection.rule.uniforms, SELECTION_COLUMNS)
+    first, per_step = params.env.max_steps * STEP_BLOCKS, (len(extras) + 1) // 2
     for j, k in enumerate(extras):
-        cols[k] = (len(extras), params.env.max_steps * N_UNIFORMS + j)
-    stride, offset = zip(*cols, strict=True)
-    return UniformPlan(stride, offset, student, consult, advice, selection, len(extras))
+        cols[k] = (per_step, first + j // 2, j % 2)
+    stride, offset, word = zip(*cols, strict=True)
+    return UniformPlan(stride, offset, word, student, consult, advice, selection, len(extras))
 
 
 def _taken(c: Play, positions: tuple[int, ...]) -> Array:
