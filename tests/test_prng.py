@@ -30,7 +30,7 @@ def test_uniform_equals_jax_random_uniform_element_by_element(key):
 
 def test_normal_equals_jax_random_normal_element_by_element(key):
     want = np.asarray(jax.random.normal(key, SHAPE)).reshape(-1)
-    got = np.asarray(prng.normal(prng.words(key), _flat_index()))
+    got = np.asarray(prng.to_normal(prng.bits(prng.words(key), _flat_index())))
     np.testing.assert_array_equal(got, want)
 
 

@@ -9,6 +9,7 @@ import pytest
 from conftest import drift_teachers
 
 import mtjax
+from mtjax.engine import prng
 from mtjax.engine.rollout import draw_noise, episode_goal, init_state
 
 UP, DOWN, LEFT, RIGHT = range(4)
@@ -142,6 +143,16 @@ def test_an_episodes_uniforms_are_the_words_of_its_uniform_keys_split():
     bits = words.reshape(100, 8)[:, :7]
     want = ((bits >> np.uint32(9)) | np.uint32(0x3F800000)).view(np.float32) - np.float32(1)
     np.testing.assert_array_equal(np.asarray(noise.uniforms), want)
+
+
+def test_a_steps_goal_offsets_are_the_words_of_one_block_of_the_goal_key():
+    """Step t's (row, col) offsets are both words of block t: ``split(k_goal, max_steps)``."""
+    params = mtjax.drift_run(advice=mtjax.advice_params(sigma=1.0))
+    key = jax.random.key(4)
+    noise = jax.jit(draw_noise, static_argnums=2)(key, params, True)
+    words = jax.random.key_data(jax.random.split(jax.random.split(key, 3)[2], 100))
+    want = np.asarray(jax.jit(prng.to_normal)(words))
+    np.testing.assert_array_equal(np.asarray(noise.goal_offset), want)
 
 
 # --- trained teachers --------------------------------------------------------------------------

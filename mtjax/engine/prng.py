@@ -126,8 +126,3 @@ def to_normal(b: Array) -> Array:
 def uniform(key: Array, counter: Array) -> Array:
     """Element ``counter`` of ``jax.random.uniform(key, shape)`` (float32, flat index)."""
     return to_uniform(bits(key, counter))
-
-
-def normal(key: Array, counter: Array) -> Array:
-    """Element ``counter`` of ``jax.random.normal(key, shape)`` (float32, flat index)."""
-    return to_normal(bits(key, counter))

@@ -117,8 +117,9 @@ def draw_noise(key: PRNGKey, params: RunParams, goal_noise: bool) -> EpisodeNois
     steps = params.env.max_steps
     offset = jnp.zeros((steps, 2), jnp.float32)
     if goal_noise:
-        t = jnp.arange(steps, dtype=jnp.int32)[:, None]
-        offset = _goal_offset(k_goal, t, params.advice.sigma_per_episode)
+        t = jnp.arange(steps, dtype=jnp.int32)
+        words = _goal_words(k_goal, t, params.advice.sigma_per_episode)
+        offset = prng.to_normal(jnp.stack(words, axis=-1))
     start = prng.uniform(k_start, jnp.uint32(0))
     uniforms = _block_rows(k_uniform, 0, steps, N_UNIFORMS)
     extra = _block_rows(k_uniform, steps * STEP_BLOCKS, steps, uniform_plan(params, True).n_extra)
@@ -139,11 +140,11 @@ def _episode_keys(key: PRNGKey) -> tuple[Array, Array, Array]:
     return tuple(prng.split_one(raw, i) for i in range(3))
 
 
-def _goal_offset(k_goal: Array, t: Array, per_episode: bool) -> Array:
-    """(..., 2) standard normal offsets of step ``t`` (row ``t`` of a ``(max_steps, 2)`` draw)."""
+def _goal_words(k_goal: Array, t: Array, per_episode: bool) -> tuple[Array, Array]:
+    """The bits of step ``t``'s perceived-goal offset (row, col): both words of block ``t`` of
+    the goal-noise key, or of block 0 at every step when the offset is drawn once an episode."""
     row = jnp.zeros_like(t) if per_episode else t
-    counters = (row * 2 + jnp.arange(2, dtype=jnp.int32)).astype(jnp.uint32)
-    return prng.normal(k_goal[..., None, :], counters)
+    return prng.block_bits(k_goal, row.astype(jnp.uint32))
 
 
 def episode_table(
@@ -222,9 +223,8 @@ def _goal_offset_at(now: Array, t: Array, params: RunParams, goal_noise: bool):
     """Step ``t``'s perceived-goal offset (row, col) in the episode of table row ``now``."""
     if not goal_noise:
         return jnp.float32(0), jnp.float32(0)
-    row = jnp.int32(0) if params.advice.sigma_per_episode else t
-    k_goal = now[K_GOAL : K_GOAL + 2]
-    return tuple(prng.normal(k_goal, (row * 2 + i).astype(jnp.uint32)) for i in range(2))
+    words = _goal_words(now[K_GOAL : K_GOAL + 2], t, params.advice.sigma_per_episode)
+    return tuple(prng.to_normal(w) for w in words)
 
 
 def lane_uniforms(now: Array, t: Array, params: RunParams, with_teachers: bool) -> Array:
