@@ -270,7 +270,8 @@ def uniform_plan(params: RunParams, with_teachers: bool) -> UniformPlan:
 
     The student's, the availability coin's and each rule's first uniforms have fixed columns
     of the (max_steps, N_UNIFORMS) block, so what one rule declares never moves another's
-    stream; a rule's uniforms beyond its columns follow the block, ``n_extra`` per step.
+    stream; a rule's uniforms beyond its columns follow the block, two to a block, ``⌈n_extra / 2⌉``
+    blocks per step.
     """
     cols: list[tuple[int, int, int]] = []  # (stride, offset, word), in the step's vector's order
     extras: list[int] = []
