@@ -18,7 +18,9 @@ machine whose speed moves by 10–25% within minutes, one round's ratio is a sam
 
 ``python -m benchmarks --stream 100000`` instead runs the drift grid with 100,000 runs (4,000
 seeds per configuration) through ``mtjax.stream_grid``, block by block to Parquet files, and
-prints its wall time, steps per second, disk use and peak memory (bounded by one block).
+prints its wall time, steps per second, disk use and peak memory (bounded by one block). Into
+an ``--out`` that holds blocks already (default ``bench_stream``) it resumes, and says how many
+blocks it found there.
 """
 
 from __future__ import annotations
@@ -368,7 +370,8 @@ def stream(runs: int, out: str, block: int, episodes: int) -> dict:
 
     The grid is ``+exp=drift`` with as many seeds per configuration as ``runs`` needs. Returns
     the wall time, the real steps, the block files and the peak RSS, which one block bounds
-    whatever ``runs`` is. A second call with the same ``out`` resumes.
+    whatever ``runs`` is. A second call with the same ``out`` resumes: ``resumed_blocks`` says
+    how many blocks were on disk already, and the steps and steps/s count the others only.
     """
     from mtjax.engine.devices import use_cpu_cores, whole_loops
 
@@ -376,9 +379,10 @@ def stream(runs: int, out: str, block: int, episodes: int) -> dict:
     whole_loops()
     import jax
 
-    from mtjax.engine.stream import stream_grid
+    from mtjax.engine.stream import block_file, stream_grid
 
     spec = _specs("drift", 1, episodes)[0]
+    held = set(block_file(out, 0).parent.glob("block_*.parquet"))  # before this call
     start = time.perf_counter()
     streamed = stream_grid(
         spec.base,
@@ -397,6 +401,7 @@ def stream(runs: int, out: str, block: int, episodes: int) -> dict:
         "runs": int(streamed.finite.size),
         "finite": int(streamed.finite.sum()),
         "blocks": len(streamed.files),
+        "resumed_blocks": len(held & set(streamed.files)),
         "disk_mb": sum(f.stat().st_size for f in streamed.files) / 2**20,
         "steps": streamed.steps,
         "wall_s": wall,
@@ -447,7 +452,15 @@ def main(argv=None) -> None:
     if args.rounds < 1:
         ap.error(f"--rounds must be at least 1, got {args.rounds}")
     if args.stream:
-        print(json.dumps(stream(args.stream, args.out, args.block, args.episodes)))
+        streamed = stream(args.stream, args.out, args.block, args.episodes)
+        print(json.dumps(streamed))
+        if streamed["resumed_blocks"]:
+            print(
+                f"note: {args.out} held {streamed['resumed_blocks']} of {streamed['blocks']} "
+                "blocks from an earlier call, so the steps and steps/s count the rest only; "
+                "to time the whole stream, remove it or pass another --out",
+                file=sys.stderr,
+            )
         return
     if args.quick:
         args.seeds, args.episodes = 5, 200

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import subprocess
 import sys
@@ -147,3 +148,20 @@ def test_the_machine_line_names_the_widest_vector_extension(flags, vector):
 
 def test_an_arm_cpuinfo_without_a_model_name_gives_its_vectors_only():
     assert bench.cpu_of("processor\t: 0\nFeatures\t: fp asimd\n") == (None, "NEON")
+
+
+@pytest.mark.slow
+def test_a_second_stream_into_the_same_directory_says_it_resumed(tmp_path):
+    """The stream's figures count the blocks a call ran: a rerun into a finished ``--out``
+    runs none, and says so instead of printing a bare 0 steps/s."""
+    cmd = [sys.executable, "-m", "benchmarks", "--stream", "50", "--block", "25"]
+    cmd += ["--episodes", "4", "--out", str(tmp_path / "s")]
+    first, second = (
+        subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=bench.ROOT)
+        for _ in range(2)
+    )
+    ran, again = (json.loads(done.stdout.strip().splitlines()[-1]) for done in (first, second))
+    assert ran["resumed_blocks"] == 0 and ran["steps"] > 0 and "note:" not in first.stderr
+    assert again["blocks"] == ran["blocks"] == 2
+    assert again["resumed_blocks"] == 2 and again["steps"] == 0
+    assert "held 2 of 2 blocks" in second.stderr
