@@ -31,6 +31,7 @@ from mtjax.cli.config import CONF_DIR, build_experiments, register_schema
 from mtjax.core.errors import ConfigError
 from mtjax.engine import io
 from mtjax.engine.compile_cache import ENV, MIN_COMPILE_ENV
+from mtjax.engine.rollout import RANDOM_STREAM
 from mtjax.engine.study import run_grid
 
 EXPS = sorted(p.stem for p in (CONF_DIR / "exp").glob("*.yaml"))
@@ -232,6 +233,7 @@ def check_outputs(outdir: Path, experiments: set[str]) -> None:
     assert set(stats) == experiments
     meta = json.loads((outdir / "meta.json").read_text())
     assert set(meta["experiments"]) == experiments and meta["wall_s"]["compile_run"] > 0
+    assert meta["environment"]["random_stream"] == RANDOM_STREAM and meta["environment"]["mtjax"]
     infos = [ExperimentInfo.from_dict(e["info"]) for e in meta["experiments"].values()]
     assert {i.name for i in infos} == experiments
     text = (outdir / "report.md").read_text()

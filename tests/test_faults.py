@@ -19,12 +19,19 @@ import pandas as pd
 import pytest
 
 import mtjax
-from mtjax.core.errors import DirectoryInUse, Interrupted, ResourceError, StorageError
+from mtjax.core.errors import (
+    ConfigError,
+    DirectoryInUse,
+    Interrupted,
+    ResourceError,
+    StorageError,
+)
 from mtjax.engine import checkpoint, footprint, io
 from mtjax.engine.checkpoint import Checkpoint
 from mtjax.engine.interrupt import stop_between_chunks
 from mtjax.engine.lock import LOCK_NAME, DirectoryLock
 from mtjax.engine.metrics import COUNTERS
+from mtjax.engine.rollout import RANDOM_STREAM
 from mtjax.engine.stream import stream_grid
 
 BASE = mtjax.drift_run(n_episodes=20)
@@ -289,6 +296,26 @@ def test_a_directory_held_by_a_live_process_is_refused_and_a_dead_ones_taken_ove
     with caplog.at_level(logging.WARNING, logger="mtjax.engine.lock"), DirectoryLock(tmp_path):
         assert f"pid {holder.pid}" in caplog.text and "no longer running" in caplog.text
     assert not (tmp_path / LOCK_NAME).exists()
+
+
+def test_a_checkpoint_of_other_random_streams_is_refused_naming_both(tmp_path):
+    """A study checkpointed before an upgrade that changed the numbers cannot be continued with
+    the new ones: the refusal names both versions; another grid gets its own message."""
+    for name, held in (
+        ("versioned", "1:abc"),
+        ("unversioned", "abc"),
+        ("same", f"{RANDOM_STREAM}:abc"),
+    ):
+        with Checkpoint(tmp_path / name, held):
+            pass
+    both = f"drew stream 1 and this mtjax draws stream {RANDOM_STREAM}"
+    for name in ("versioned", "unversioned"):
+        with pytest.raises(ConfigError, match=both):
+            Checkpoint(tmp_path / name, f"{RANDOM_STREAM}:abc")
+    with pytest.raises(ConfigError, match="holds another configuration"):
+        Checkpoint(tmp_path / "same", f"{RANDOM_STREAM}:def")
+    with Checkpoint(tmp_path / "same", f"{RANDOM_STREAM}:abc"):  # its own key still resumes
+        pass
 
 
 def test_without_flock_the_lock_file_decides(tmp_path, monkeypatch):

@@ -15,6 +15,7 @@ merged shares (``python -m mtjax.collect``, :mod:`mtjax.cli.collect`).
 from __future__ import annotations
 
 import dataclasses
+import importlib.metadata
 import logging
 import platform
 import threading
@@ -35,6 +36,7 @@ from mtjax.cli.workers import Task
 from mtjax.engine import io
 from mtjax.engine.execute import experiment_keys
 from mtjax.engine.results import GridResult
+from mtjax.engine.rollout import RANDOM_STREAM
 from mtjax.engine.study import Shard, ShardResult, compile_ahead, run_grid, run_shard
 from mtjax.engine.training import train_shared
 from mtjax.engine.validate import ConfigError, check_finite
@@ -269,6 +271,8 @@ def start_statistics(
 
 def _environment() -> dict:
     return {
+        "mtjax": importlib.metadata.version("mtjax"),
+        "random_stream": RANDOM_STREAM,
         "jax": jax.__version__,
         "backend": jax.default_backend(),
         "devices": [str(d) for d in jax.devices()],

@@ -55,6 +55,24 @@ def fingerprint(*parts) -> str:
     return h.hexdigest()[:16]
 
 
+def _stream_of(key: str) -> str:
+    """The random streams' version a key begins with (``"2:…"``); keys without one are 1's."""
+    head, colon, _ = key.strip().rpartition(":")
+    return head if colon else "1"
+
+
+def _other(held: str, key: str) -> str:
+    """Why a checkpoint keyed ``held`` cannot be continued by a grid keyed ``key``."""
+    way_out = "start afresh to discard it, or use another run directory"
+    if _stream_of(held) != _stream_of(key):
+        return (
+            f"a checkpoint of this mtjax's random streams; its runs drew stream "
+            f"{_stream_of(held)} and this mtjax draws stream {_stream_of(key)}, so they cannot "
+            f"go on with the same numbers ({way_out})"
+        )
+    return f"a checkpoint of this same grid; it holds another configuration ({way_out})"
+
+
 def npz_bytes(arrays: dict[str, np.ndarray]) -> memoryview:
     """``arrays`` as the bytes of an ``.npz`` file (a view of its buffer: not copied again)."""
     buf = bytes_io.BytesIO()
@@ -113,7 +131,8 @@ class Checkpoint:
 
     Args:
       directory: where the files live (created if missing).
-      key: the grid's :func:`fingerprint`; an existing checkpoint of another key is refused.
+      key: the grid's :func:`fingerprint`, after the random streams' version and a colon
+        (``"2:…"``); an existing checkpoint of another key is refused, saying which differs.
       fresh: discard whatever the directory holds and start afresh.
 
     Raises:
@@ -128,12 +147,7 @@ class Checkpoint:
                 _clear(self.dir)
             stamp = self.dir / "fingerprint.txt"
             if stamp.exists() and stamp.read_text().strip() != key:
-                raise ConfigError(
-                    "checkpoint",
-                    str(self.dir),
-                    "a checkpoint of this same grid; it holds another configuration "
-                    "(start afresh to discard it, or use another run directory)",
-                )
+                raise ConfigError("checkpoint", str(self.dir), _other(stamp.read_text(), key))
             if not stamp.exists():
                 io.write_text(stamp, key)
         except BaseException:

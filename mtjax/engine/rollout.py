@@ -38,6 +38,10 @@ from mtjax.engine.metrics import COUNTERS, StepFacts
 EXPLORE, RANDOM_ACTION, OWN_TIE, CONSULT, RIGHT, TEACHER_TIE, SELECT_TIE = range(7)
 N_UNIFORMS = 7
 STEP_BLOCKS = (N_UNIFORMS + 1) // 2
+# The version of the numbers a run draws, raised with every change to them: a checkpoint keyed
+# with another cannot be continued (1: each uniform one block's words xor-ed; 2: both words of
+# each block, 2026-12-17).
+RANDOM_STREAM = 2
 ADVICE_COLUMNS, SELECTION_COLUMNS = (RIGHT, TEACHER_TIE), (SELECT_TIE,)
 
 # Words of a row of an episode table (see ``episode_table``).

@@ -37,7 +37,7 @@ from mtjax.engine.footprint import GridSize, check_fits, grid_needs
 from mtjax.engine.grid import product, run_keys, stack
 from mtjax.engine.mechanisms import check_mechanisms
 from mtjax.engine.results import GridResult, episode_frame, named_metrics
-from mtjax.engine.rollout import RunParams
+from mtjax.engine.rollout import RANDOM_STREAM, RunParams
 from mtjax.engine.training import train_per_run, train_shared
 from mtjax.engine.validate import (
     check_axes,
@@ -353,7 +353,10 @@ def prepare(
     )
     n_runs = keys.shape[0]
     block = min(block or n_runs, n_runs)
-    key = fingerprint(base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, block)
+    parts = (base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, block)
+    key = (
+        f"{RANDOM_STREAM}:{fingerprint(*parts)}"  # the stream's version first (Checkpoint reads it)
+    )
     chunk = min(chunk or base.n_episodes, base.n_episodes)
     return Prepared(configs, params, keys, trained, per_run_teachers, block, chunk, key)
 
