@@ -354,9 +354,8 @@ def prepare(
     n_runs = keys.shape[0]
     block = min(block or n_runs, n_runs)
     parts = (base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, block)
-    key = (
-        f"{RANDOM_STREAM}:{fingerprint(*parts)}"  # the stream's version first (Checkpoint reads it)
-    )
+    # the random streams' version first: a checkpoint of another version is refused by it
+    key = f"{RANDOM_STREAM}:{fingerprint(*parts)}"
     chunk = min(chunk or base.n_episodes, base.n_episodes)
     return Prepared(configs, params, keys, trained, per_run_teachers, block, chunk, key)
 
