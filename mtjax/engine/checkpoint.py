@@ -34,7 +34,7 @@ from mtjax.core.errors import ConfigError
 from mtjax.engine import io
 from mtjax.engine.execute import Progress
 from mtjax.engine.lock import LOCK_NAME, DirectoryLock
-from mtjax.engine.rollout import EpisodeMetrics, RunState
+from mtjax.engine.rollout import RANDOM_STREAM, EpisodeMetrics, RunState
 
 log = logging.getLogger(__name__)
 
@@ -55,20 +55,26 @@ def fingerprint(*parts) -> str:
     return h.hexdigest()[:16]
 
 
+def grid_key(*parts) -> str:
+    """A checkpoint's key: the random streams' version, a colon, and the :func:`fingerprint` of
+    ``parts``. A checkpoint of another version holds runs that cannot go on with these numbers."""
+    return f"{RANDOM_STREAM}:{fingerprint(*parts)}"
+
+
 def _stream_of(key: str) -> str:
-    """The random streams' version a key begins with (``"2:…"``); keys without one are 1's."""
-    head, colon, _ = key.strip().rpartition(":")
+    """The random streams' version a :func:`grid_key` begins with; keys without one are 1's."""
+    head, colon, _ = key.rpartition(":")
     return head if colon else "1"
 
 
 def _other(held: str, key: str) -> str:
     """Why a checkpoint keyed ``held`` cannot be continued by a grid keyed ``key``."""
     way_out = "start afresh to discard it, or use another run directory"
-    if _stream_of(held) != _stream_of(key):
+    was, now = _stream_of(held), _stream_of(key)
+    if was != now:
         return (
-            f"a checkpoint of this mtjax's random streams; its runs drew stream "
-            f"{_stream_of(held)} and this mtjax draws stream {_stream_of(key)}, so they cannot "
-            f"go on with the same numbers ({way_out})"
+            f"a checkpoint of this mtjax's random streams; its runs drew stream {was} and this "
+            f"mtjax draws stream {now}, so they cannot go on with the same numbers ({way_out})"
         )
     return f"a checkpoint of this same grid; it holds another configuration ({way_out})"
 
@@ -131,8 +137,8 @@ class Checkpoint:
 
     Args:
       directory: where the files live (created if missing).
-      key: the grid's :func:`fingerprint`, after the random streams' version and a colon
-        (``"2:…"``); an existing checkpoint of another key is refused, saying which differs.
+      key: the grid's :func:`grid_key`; an existing checkpoint of another key is refused,
+        saying whether its random streams or its configuration differ.
       fresh: discard whatever the directory holds and start afresh.
 
     Raises:
@@ -146,10 +152,11 @@ class Checkpoint:
             if fresh:
                 _clear(self.dir)
             stamp = self.dir / "fingerprint.txt"
-            if stamp.exists() and stamp.read_text().strip() != key:
-                raise ConfigError("checkpoint", str(self.dir), _other(stamp.read_text(), key))
-            if not stamp.exists():
+            held = stamp.read_text().strip() if stamp.exists() else None
+            if held is None:
                 io.write_text(stamp, key)
+            elif held != key:
+                raise ConfigError("checkpoint", str(self.dir), _other(held, key))
         except BaseException:
             self.close()
             raise

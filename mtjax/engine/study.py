@@ -23,7 +23,7 @@ from mtjax.core.teachers import TeacherProfiles, Teachers
 from mtjax.core.types import PRNGKey
 from mtjax.engine import interrupt
 from mtjax.engine.behind import Behind
-from mtjax.engine.checkpoint import Checkpoint, fingerprint
+from mtjax.engine.checkpoint import Checkpoint, grid_key
 from mtjax.engine.execute import (
     Block,
     Progress,
@@ -37,7 +37,7 @@ from mtjax.engine.footprint import GridSize, check_fits, grid_needs
 from mtjax.engine.grid import product, run_keys, stack
 from mtjax.engine.mechanisms import check_mechanisms
 from mtjax.engine.results import GridResult, episode_frame, named_metrics
-from mtjax.engine.rollout import RANDOM_STREAM, RunParams
+from mtjax.engine.rollout import RunParams
 from mtjax.engine.training import train_per_run, train_shared
 from mtjax.engine.validate import (
     check_axes,
@@ -353,9 +353,7 @@ def prepare(
     )
     n_runs = keys.shape[0]
     block = min(block or n_runs, n_runs)
-    parts = (base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, block)
-    # the random streams' version first: a checkpoint of another version is refused by it
-    key = f"{RANDOM_STREAM}:{fingerprint(*parts)}"
+    key = grid_key(base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, block)
     chunk = min(chunk or base.n_episodes, base.n_episodes)
     return Prepared(configs, params, keys, trained, per_run_teachers, block, chunk, key)
 
