@@ -162,10 +162,24 @@ def test_one_run_alone_equals_the_reference_scan(name):
 
 @pytest.mark.parametrize(("group", "stretch", "chunk"), [(1, 100, None), (5, 4, 5), (0, 100, 4)])
 @pytest.mark.parametrize("name", ["bias", "user_rules"])
-def test_grouping_stretches_and_chunks_change_nothing(name, group, stretch, chunk):
+def test_grouping_stretches_and_chunks_change_nothing(name, group, stretch, chunk, monkeypatch):
+    """Chunks that do not divide the episodes (5 of 12: 5, 5, 2; 5 of 8: 5, 3) call one program:
+    the shorter last chunk plays the first episodes of the others' program."""
+    from mtjax.engine import execute
+
     keys, params, teachers, want = case(name)
+    calls = []
+    advance = execute._advance
+
+    def counted(*args, **static):
+        calls.append(static["n"])
+        return advance(*args, **static)
+
+    monkeypatch.setattr(execute, "_advance", counted)
     got = run_block(keys, params, teachers, group=group, chunk=chunk, stretch=stretch)
     assert_same(got, want)
+    size = min(chunk or params.n_episodes, params.n_episodes)
+    assert set(calls) == {size} and len(calls) == -(-params.n_episodes // size)
 
 
 def test_the_accelerator_grouping_is_one_group_per_device(monkeypatch):
@@ -204,9 +218,9 @@ def test_each_chunk_is_dispatched_before_the_host_takes_the_one_before(monkeypat
     events = []
     advance = execute._Lanes.advance
 
-    def dispatched(self, state, first, n, stretch, lower=False):
+    def dispatched(self, state, first, take, n, stretch, ready=False):
         events.append(("dispatch", first))
-        return advance(self, state, first, n, stretch, lower)
+        return advance(self, state, first, take, n, stretch, ready)
 
     monkeypatch.setattr(execute._Lanes, "advance", dispatched)
     progress = []

@@ -105,5 +105,6 @@ def _compiled_step_loop() -> str:
     teachers = train_shared(jax.random.key(0), mtjax.bias_profiles(), base, 5)
     keys = jax.random.split(jax.random.key(1), 2)
     state = _init(params, 5)
-    lowered = _advance.lower(keys, state, jnp.int32(0), params, teachers, n=4, per_run=False)
+    first, count = jnp.int32(0), jnp.int32(4)
+    lowered = _advance.lower(keys, state, first, count, params, teachers, n=4, per_run=False)
     return lowered.compile().as_text()

@@ -90,8 +90,9 @@ def group_for(mesh: Mesh | None) -> int:
 STRETCH = 100  # at most this many episodes per step loop (see play_stretches)
 
 
-def play_lanes(state, tables, *, params, teachers, lookup, goal_noise: bool, per_run: bool):
-    """Plays a batch of runs (leading lane axis) to the end of their tables, in one loop.
+def play_lanes(state, tables, stop, *, params, teachers, lookup, goal_noise: bool, per_run: bool):
+    """Plays a batch of runs (leading lane axis) through the first ``stop`` (() int32) rows of
+    their tables, in one loop.
 
     The loop runs while any lane still plays; finished lanes idle (``advance`` leaves them
     unchanged). Its predicate is one flag for the batch, so, unlike ``vmap`` of the one-run
@@ -106,20 +107,24 @@ def play_lanes(state, tables, *, params, teachers, lookup, goal_noise: bool, per
         in_axes=(axes, 0, 0, t_axis, t_axis),
         out_axes=axes,
     )
-    init = jax.vmap(functools.partial(play_init, goal_noise=goal_noise), in_axes=(0, 0, 0, t_axis))
+    init = jax.vmap(
+        lambda s, tb, p, t, k: play_init(s, tb, p, t, goal_noise, k),
+        in_axes=(0, 0, 0, t_axis, None),
+    )
     with_teachers = teachers is not None  # the plan reads static fields of params only
     draw = lambda c: c._replace(u=lane_uniforms(c.now, c.t, params, with_teachers))  # noqa: E731
-    start = draw(init(state, tables, params, teachers))
+    start = draw(init(state, tables, params, teachers, stop))
     carry = jax.lax.while_loop(
-        lambda c: jnp.min(c.ep) < tables.shape[1],  # a lane still plays
+        lambda c: jnp.min(c.ep) < stop,  # a lane still plays
         lambda c: draw(step(c, tables, params, teachers, lookup)),
         start,
     )
     return jax.vmap(play_result, in_axes=(axes, axes))(carry, start)
 
 
-def play_stretches(state, tables, params, teachers, lookup, *, stretch: int, **kw):
-    """:func:`play_lanes` over consecutive stretches of at most ``stretch`` episodes.
+def play_stretches(state, tables, count, params, teachers, lookup, *, stretch: int, **kw):
+    """:func:`play_lanes` over consecutive stretches of at most ``stretch`` episodes, through
+    the first ``count`` (() int32) rows of the tables: a stretch past them plays nothing.
 
     Keeps the tables and metric buffers that a step reads and writes small. Through XLA's thunk
     executor (a step loop with scatters), longer stretches leave fewer lanes idle but make every
@@ -133,12 +138,14 @@ def play_stretches(state, tables, params, teachers, lookup, *, stretch: int, **k
     k, rest = divmod(n, size)
     play = functools.partial(play_lanes, params=params, teachers=teachers, lookup=lookup, **kw)
     parts = []
+    stops = lambda first, size: jnp.clip(count - first, 0, size).astype(jnp.int32)  # noqa: E731
     if k:
         split = tables[:, : k * size].reshape(tables.shape[0], k, size, tables.shape[2])
-        state, metrics = jax.lax.scan(lambda s, tb: play(s, tb), state, split.swapaxes(0, 1))
+        each = stops(jnp.arange(k, dtype=jnp.int32) * size, size)
+        state, metrics = jax.lax.scan(lambda s, x: play(s, *x), state, (split.swapaxes(0, 1), each))
         parts.append(jax.tree.map(_merge_stretches, metrics))
     if rest:
-        state, metrics = play(state, tables[:, k * size :])
+        state, metrics = play(state, tables[:, k * size :], stops(k * size, rest))
         parts.append(metrics)
     return state, jax.tree.map(lambda *xs: jnp.concatenate(xs, axis=1), *parts)
 
@@ -163,14 +170,14 @@ def _in_groups(fn, n_groups: int, per_run: bool):
             lambda x: x.reshape(n_groups, x.shape[0] // n_groups, *x.shape[1:]), tree
         )
 
-    def grouped(state, tables, params, teachers, lookup):
+    def grouped(state, tables, count, params, teachers, lookup):
         lanes = (state, tables, params) + ((teachers, lookup) if per_run else ())
         shared = () if per_run else (teachers, lookup)
 
         def one(args):
             s, tb, p, *rest = args
             t, lk = rest if per_run else shared
-            return fn(s, tb, p, t, lk)
+            return fn(s, tb, count, p, t, lk)
 
         out = jax.lax.map(one, split(lanes))
         return jax.tree.map(lambda x: x.reshape(x.shape[0] * x.shape[1], *x.shape[2:]), out)
@@ -217,6 +224,7 @@ def _advance(
     keys,
     state,
     first,
+    count,
     params,
     teachers,
     n: int,
@@ -226,8 +234,10 @@ def _advance(
     mesh: Mesh | None = None,
     stretch: int = STRETCH,
 ):
-    """``n`` episodes of every lane from episode ``first``: groups of ``group`` lanes in turn on
-    each device of ``mesh`` (or the default device)."""
+    """``count`` (() int32, at most ``n``) episodes of every lane from episode ``first``: groups
+    of ``group`` lanes in turn on each device of ``mesh`` (or the default device). The program
+    is that of ``n``, so a run's shorter last chunk calls the program of its other chunks; the
+    metrics of the episodes from ``count`` on are zeros."""
     t_axis = 0 if per_run else None
     table = lambda k, p, t: stretch_table(k, first, p, n, t)  # noqa: E731
     tables = jax.vmap(table, in_axes=(0, 0, t_axis))(keys, params, teachers)
@@ -246,11 +256,11 @@ def _advance(
         local = jax.shard_map(
             local,
             mesh=mesh,
-            in_specs=(runs, runs, runs, t_spec, t_spec),
+            in_specs=(runs, runs, shared, runs, t_spec, t_spec),
             out_specs=runs,
             check_vma=False,  # the step loop mixes per-device lanes with shared constants
         )
-    return local(state, tables, params, teachers, lookup)
+    return local(state, tables, count, params, teachers, lookup)
 
 
 def _init(params: RunParams, n_teachers: int) -> RunState:
@@ -308,10 +318,13 @@ def _host_shard(tree, sharding: NamedSharding):
     return jax.tree.map(_through_keys(lambda a: jax.device_put(np.asarray(a), sharding)), tree)
 
 
-def _record(out, chunk, positions: np.ndarray, at: int, n_episodes: int) -> EpisodeMetrics:
-    """Writes a chunk's metrics (leading (lanes, chunk) axes, runs where the layout put them)
-    into episodes ``[at, at + chunk)`` of ``out`` (leading (runs, n_episodes) axes, runs in
-    grid order), allocated here if None; returns ``out``.
+def _record(
+    out, chunk, positions: np.ndarray, at: int, n_episodes: int, n: int | None = None
+) -> EpisodeMetrics:
+    """Writes the first ``n`` episodes (default: all) of a chunk's metrics (leading
+    (lanes, chunk) axes, runs where the layout put them) into episodes ``[at, at + n)`` of
+    ``out`` (leading (runs, n_episodes) axes, runs in grid order), allocated here if None;
+    returns ``out``.
 
     One copy per chunk, straight from each device's buffer into the block's arrays, one slice
     per stretch of runs in consecutive lanes of one device (a group, or a device's share):
@@ -328,10 +341,11 @@ def _record(out, chunk, positions: np.ndarray, at: int, n_episodes: int) -> Epis
     cuts = sorted({start for pieces in shares for start, _ in pieces})
     stretches = _consecutive(positions, cuts)
     for o, pieces in zip(jax.tree.leaves(out), shares, strict=True):
-        dest = o[:, at : at + pieces[0][1].shape[1]]
+        took = pieces[0][1].shape[1] if n is None else n
+        dest = o[:, at : at + took]
         for first, stop, lane in stretches:
             start, piece = next(p for p in reversed(pieces) if p[0] <= lane)
-            dest[first:stop] = piece[lane - start : lane - start + stop - first]
+            dest[first:stop] = piece[lane - start : lane - start + stop - first, :took]
     return out
 
 
@@ -427,7 +441,7 @@ def run_block(
 
     def taken(out, done: _Chunk):
         """The host's share of a finished chunk: its metrics recorded, the callbacks told."""
-        out = _record(out, done.metrics, lay.positions, done.first, n_episodes)
+        out = _record(out, done.metrics, lay.positions, done.first, n_episodes, done.n)
         end = done.first + done.n
         if on_chunk is not None:
             chunk_metrics = _episodes(out, done.first, end)
@@ -436,9 +450,9 @@ def run_block(
             after_chunk(block, end)
         return out
 
-    running = None
+    running, size = None, _chunk_size(n_episodes, chunk)
     for start, take in _chunks(first, n_episodes, chunk):
-        state, metrics = lanes.advance(state, start, take, stretch)
+        state, metrics = lanes.advance(state, start, take, size, stretch)
         if mesh is not None:  # zero-size leaves (no teachers) come back unsharded: recompiles
             state = jax.device_put(state, lanes.runs)
         if running is not None:  # the chunk before, taken while this one runs
@@ -449,11 +463,16 @@ def run_block(
     return unplace(jax.device_get(state)), out
 
 
+def _chunk_size(n_episodes: int, chunk: int | None) -> int:
+    """Episodes per chunk, and the length of every chunk's program: ``chunk`` (None: all)."""
+    return min(chunk or n_episodes, n_episodes)
+
+
 def _chunks(first: int, n_episodes: int, chunk: int | None) -> list[tuple[int, int]]:
     """(first episode, length) of each chunk from episode ``first``: ``chunk`` episodes each
-    (None: all), the last one shorter where they do not divide ``n_episodes`` (it compiles once
-    more)."""
-    size = min(chunk or n_episodes, n_episodes)
+    (None: all), the last one shorter where they do not divide ``n_episodes`` (it plays the
+    first episodes of the others' program)."""
+    size = _chunk_size(n_episodes, chunk)
     return [(e, min(size, n_episodes - e)) for e in range(first, n_episodes, size)]
 
 
@@ -481,9 +500,8 @@ def compile_block(
     this block, without running them: a later :func:`run_block` of a block of the same shapes
     and statics calls them at once. Arguments as for :func:`run_block`."""
     lanes = _lanes(keys, params, teachers, per_run_teachers, mesh, group)
-    state = lanes.initial_state()
-    for take in dict.fromkeys(take for _, take in _chunks(0, params.n_episodes, chunk)):
-        lanes.advance(state, 0, take, stretch, ready=True)
+    size = _chunk_size(params.n_episodes, chunk)
+    lanes.advance(lanes.initial_state(), 0, size, size, stretch, ready=True)
 
 
 def compile_first_block(
@@ -530,14 +548,18 @@ class _Lanes(NamedTuple):
         state = _init(self.host_params, self.n_teachers)
         return state if self.mesh is None else _host_shard(state, self.runs)
 
-    def advance(self, state: RunState, first: int, n: int, stretch: int, ready: bool = False):
-        """The chunk of ``n`` episodes from ``first`` (:func:`_advance`, its program kept by
-        :mod:`mtjax.engine.programs`); with ``ready``, its program made ready, not run."""
+    def advance(
+        self, state: RunState, first: int, take: int, n: int, stretch: int, ready: bool = False
+    ):
+        """The chunk of ``take`` episodes from ``first`` through the program of ``n`` episodes
+        (:func:`_advance`, kept by :mod:`mtjax.engine.programs`); with ``ready``, its program
+        made ready, not run."""
         call = _advance.compile if ready else _advance
         return call(
             self.keys,
             state,
             jnp.int32(first),
+            jnp.int32(take),
             self.params,
             self.teachers,
             n=n,

@@ -89,7 +89,9 @@ class Play(NamedTuple):
     q: Array  # (n_states, n_actions) float32 the learner's table
     ledger: Array  # (n_teachers, 4 + len(COUNTERS)) float32 per teacher: C_i, n_i, Σ r², advised
     # steps of the run, then each counter's steps of this stretch
-    ep: Array  # () int32 row of the episode table being played; n when the stretch is done
+    ep: Array  # () int32 row of the episode table being played; ``stop`` when the stretch is done
+    stop: Array  # () int32 rows of the table to play, at most its n (a shorter last chunk plays
+    # the first rows of its program's table: one program for every chunk of a run)
     pos: Array  # () int32 state index
     row: Array  # (n_actions,) float32 Q[pos], kept up to date so a step need not look it up
     t: Array  # () int32 steps taken in this episode
@@ -200,9 +202,15 @@ def teacher_lookup(teachers: Teachers | None, rule: Advice):
 
 
 def play_init(
-    state: RunState, table: Array, params: RunParams, teachers: Teachers | None, goal_noise: bool
+    state: RunState,
+    table: Array,
+    params: RunParams,
+    teachers: Teachers | None,
+    goal_noise: bool,
+    stop: Array | None = None,
 ) -> Play:
-    """The loop's carry at the start of the table's first episode."""
+    """The loop's carry at the start of the table's first episode; it plays the table's first
+    ``stop`` rows (default: all)."""
     n, n_teachers = table.shape[0], state.scores.total.shape[0]
     now, t = table[0], jnp.int32(0)
     u = lane_uniforms(now, t, params, teachers is not None)
@@ -211,6 +219,7 @@ def play_init(
         q=state.q,
         ledger=jnp.pad(ledger_of(state.scores), ((0, 0), (0, len(COUNTERS)))),
         ep=jnp.int32(0),
+        stop=jnp.int32(n) if stop is None else jnp.asarray(stop, jnp.int32),
         pos=now[START].astype(jnp.int32),
         row=state.q[now[START].astype(jnp.int32)],
         t=t,
@@ -316,12 +325,12 @@ def _taken(c: Play, positions: tuple[int, ...]) -> Array:
 
 def playing(c: Play) -> Array:
     """() bool whether the stretch still has an episode to finish."""
-    return c.ep < c.out.shape[0]
+    return c.ep < c.stop
 
 
 def play_result(c: Play, start: Play) -> tuple[RunState, EpisodeMetrics]:
     """The state and the (n, ...) metrics once every episode of the stretch begun at ``start``
-    has ended."""
+    has ended (rows from ``stop`` on are zeros)."""
     as_float = lambda x: jax.lax.bitcast_convert_type(x, jnp.float32)  # noqa: E731
     books, first, k = c.books, _snapshot(start.ledger), c.ledger.shape[0]
     metrics = EpisodeMetrics(
@@ -465,6 +474,7 @@ def advance(
         q=q,
         ledger=ledger,
         ep=c.ep + restart.astype(jnp.int32),
+        stop=c.stop,
         pos=pos,
         row=row,
         t=t,
