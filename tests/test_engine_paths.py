@@ -387,6 +387,16 @@ def test_a_chunk_is_recorded_in_run_order_whatever_the_layout(n_runs, n_devices,
     np.testing.assert_array_equal(again["m"][:, 2:4], made[lay.positions][:, :2])
 
 
+def test_grids_of_up_to_eight_runs_a_device_share_one_shape_of_program():
+    """Small blocks are padded to MIN_LANES lanes, so changing the seeds of a small grid calls
+    the same program; an explicit smaller group is kept."""
+    from mtjax.engine import execute
+
+    assert {len(execute.layout(n, 1, execute.GROUP).order) for n in range(1, 9)} == {8}
+    assert {len(execute.layout(n, 2, execute.GROUP).order) for n in range(2, 17)} == {16}
+    assert execute.layout(3, 1, 2).lanes == 2 and execute.layout(60, 1, 50).lanes == 50
+
+
 def test_stretches_of_consecutive_lanes_end_where_a_device_starts():
     from mtjax.engine.execute import _consecutive
 

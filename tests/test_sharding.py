@@ -56,7 +56,7 @@ def _run(devices: int, path, loops: str) -> dict[str, np.ndarray]:
 
 
 def test_one_and_two_devices_give_identical_results(tmp_path):
-    # 9 runs per grid: 2 devices need the run axis padded to 10, so padding is exercised too.
+    # 9 runs per grid: 2 devices pad the run axis to 2 groups of 8, so padding is exercised too.
     # One device writes its rows with scatters, two with lane loops (mtjax.core.rows).
     one = _run(1, tmp_path / "one.npz", "general")
     two = _run(2, tmp_path / "two.npz", "whole")

@@ -76,6 +76,10 @@ def experiment_keys(seed: int) -> tuple[PRNGKey, PRNGKey]:
 
 
 GROUP = 50  # runs that step together until the slowest of them finishes its stretch (CPU)
+# Fewest lanes of a group that ``group`` allows: a block of fewer runs per device is padded to
+# them, so grids of 1 to 8 runs a device share one program (a vector of 8 lanes costs what a
+# narrower one does; only the per-lane writes grow).
+MIN_LANES = 8
 
 
 def group_for(mesh: Mesh | None) -> int:
@@ -284,8 +288,9 @@ class Layout(NamedTuple):
 
 
 def layout(n_runs: int, n_devices: int, group: int) -> Layout:
-    """The :class:`Layout` of ``n_runs`` runs over ``n_devices`` in groups of up to ``group``."""
-    lanes = max(1, min(group, -(-n_runs // n_devices)))
+    """The :class:`Layout` of ``n_runs`` runs over ``n_devices`` in groups of up to ``group``,
+    and of at least :data:`MIN_LANES` where ``group`` allows."""
+    lanes = max(1, min(group, max(-(-n_runs // n_devices), MIN_LANES)))
     n_groups = -(-n_runs // lanes)
     n_groups = -(-n_groups // n_devices) * n_devices
     dealt = np.concatenate([np.arange(d, n_groups, n_devices) for d in range(n_devices)])
