@@ -164,7 +164,8 @@ def test_one_run_alone_equals_the_reference_scan(name):
 @pytest.mark.parametrize("name", ["bias", "user_rules"])
 def test_grouping_stretches_and_chunks_change_nothing(name, group, stretch, chunk, monkeypatch):
     """Chunks that do not divide the episodes (5 of 12: 5, 5, 2; 5 of 8: 5, 3) call one program:
-    the shorter last chunk plays the first episodes of the others' program."""
+    the shorter last chunk plays the first episodes of the others' program, and a chunk of
+    fewer than MIN_EPISODES those of a program of MIN_EPISODES."""
     from mtjax.engine import execute
 
     keys, params, teachers, want = case(name)
@@ -179,7 +180,8 @@ def test_grouping_stretches_and_chunks_change_nothing(name, group, stretch, chun
     got = run_block(keys, params, teachers, group=group, chunk=chunk, stretch=stretch)
     assert_same(got, want)
     size = min(chunk or params.n_episodes, params.n_episodes)
-    assert set(calls) == {size} and len(calls) == -(-params.n_episodes // size)
+    assert set(calls) == {max(size, execute.MIN_EPISODES)}
+    assert len(calls) == -(-params.n_episodes // size)
 
 
 def test_the_accelerator_grouping_is_one_group_per_device(monkeypatch):

@@ -80,6 +80,9 @@ GROUP = 50  # runs that step together until the slowest of them finishes its str
 # them, so grids of 1 to 8 runs a device share one program (a vector of 8 lanes costs what a
 # narrower one does; only the per-lane writes grow).
 MIN_LANES = 8
+# Fewest episodes of a chunk's program: shorter chunks play the first episodes of one of these,
+# so runs and chunks of 1 to 8 episodes share it (the rows past a chunk cost a table row each).
+MIN_EPISODES = 8
 
 
 def group_for(mesh: Mesh | None) -> int:
@@ -455,7 +458,7 @@ def run_block(
             after_chunk(block, end)
         return out
 
-    running, size = None, _chunk_size(n_episodes, chunk)
+    running, size = None, _program_episodes(n_episodes, chunk)
     for start, take in _chunks(first, n_episodes, chunk):
         state, metrics = lanes.advance(state, start, take, size, stretch)
         if mesh is not None:  # zero-size leaves (no teachers) come back unsharded: recompiles
@@ -471,6 +474,12 @@ def run_block(
 def _chunk_size(n_episodes: int, chunk: int | None) -> int:
     """Episodes per chunk, and the length of every chunk's program: ``chunk`` (None: all)."""
     return min(chunk or n_episodes, n_episodes)
+
+
+def _program_episodes(n_episodes: int, chunk: int | None) -> int:
+    """The episodes of the program every chunk calls: the chunk's, and at least
+    :data:`MIN_EPISODES` (a chunk plays the first episodes of a longer program)."""
+    return max(_chunk_size(n_episodes, chunk), MIN_EPISODES)
 
 
 def _chunks(first: int, n_episodes: int, chunk: int | None) -> list[tuple[int, int]]:
@@ -505,8 +514,8 @@ def compile_block(
     this block, without running them: a later :func:`run_block` of a block of the same shapes
     and statics calls them at once. Arguments as for :func:`run_block`."""
     lanes = _lanes(keys, params, teachers, per_run_teachers, mesh, group)
-    size = _chunk_size(params.n_episodes, chunk)
-    lanes.advance(lanes.initial_state(), 0, size, size, stretch, ready=True)
+    take, size = _chunk_size(params.n_episodes, chunk), _program_episodes(params.n_episodes, chunk)
+    lanes.advance(lanes.initial_state(), 0, take, size, stretch, ready=True)
 
 
 def compile_first_block(
