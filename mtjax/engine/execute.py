@@ -145,7 +145,7 @@ def play_stretches(state, tables, count, params, teachers, lookup, *, stretch: i
     k, rest = divmod(n, size)
     play = functools.partial(play_lanes, params=params, teachers=teachers, lookup=lookup, **kw)
     parts = []
-    stops = lambda first, size: jnp.clip(count - first, 0, size).astype(jnp.int32)  # noqa: E731
+    stops = lambda first, rows: jnp.clip(count - first, 0, rows).astype(jnp.int32)  # noqa: E731
     if k:
         split = tables[:, : k * size].reshape(tables.shape[0], k, size, tables.shape[2])
         each = stops(jnp.arange(k, dtype=jnp.int32) * size, size)
@@ -472,7 +472,7 @@ def run_block(
 
 
 def _chunk_size(n_episodes: int, chunk: int | None) -> int:
-    """Episodes per chunk, and the length of every chunk's program: ``chunk`` (None: all)."""
+    """Episodes per chunk: ``chunk`` (None: all), at most the run's."""
     return min(chunk or n_episodes, n_episodes)
 
 
