@@ -514,8 +514,8 @@ def compile_block(
     this block, without running them: a later :func:`run_block` of a block of the same shapes
     and statics calls them at once. Arguments as for :func:`run_block`."""
     lanes = _lanes(keys, params, teachers, per_run_teachers, mesh, group)
-    take, size = _chunk_size(params.n_episodes, chunk), _program_episodes(params.n_episodes, chunk)
-    lanes.advance(lanes.initial_state(), 0, take, size, stretch, ready=True)
+    size = _program_episodes(params.n_episodes, chunk)  # the one program every chunk calls
+    lanes.advance(lanes.initial_state(), 0, size, size, stretch, ready=True)
 
 
 def compile_first_block(
