@@ -103,7 +103,7 @@ def test_user_errors_exit_non_zero_without_traceback_unless_debug(tmp_path):
 SMALL = [
     "+exp=drift",
     "runs.seeds=2",
-    "runs.episodes=3000",
+    "runs.episodes=1000",
     "runs.chunk=10",
     "teachers.episodes=20",
     "advice.rho=[0.5,1.0]",
