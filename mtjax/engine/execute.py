@@ -471,7 +471,7 @@ def run_block(
     return unplace(jax.device_get(state)), out
 
 
-def _chunk_size(n_episodes: int, chunk: int | None) -> int:
+def chunk_size(n_episodes: int, chunk: int | None) -> int:
     """Episodes per chunk: ``chunk`` (None: all), at most the run's."""
     return min(chunk or n_episodes, n_episodes)
 
@@ -479,14 +479,14 @@ def _chunk_size(n_episodes: int, chunk: int | None) -> int:
 def _program_episodes(n_episodes: int, chunk: int | None) -> int:
     """The episodes of the program every chunk calls: the chunk's, and at least
     :data:`MIN_EPISODES` (a chunk plays the first episodes of a longer program)."""
-    return max(_chunk_size(n_episodes, chunk), MIN_EPISODES)
+    return max(chunk_size(n_episodes, chunk), MIN_EPISODES)
 
 
 def _chunks(first: int, n_episodes: int, chunk: int | None) -> list[tuple[int, int]]:
     """(first episode, length) of each chunk from episode ``first``: ``chunk`` episodes each
     (None: all), the last one shorter where they do not divide ``n_episodes`` (it plays the
     first episodes of the others' program)."""
-    size = _chunk_size(n_episodes, chunk)
+    size = chunk_size(n_episodes, chunk)
     return [(e, min(size, n_episodes - e)) for e in range(first, n_episodes, size)]
 
 

@@ -28,6 +28,7 @@ from mtjax.engine.execute import (
     Block,
     Progress,
     block_slices,
+    chunk_size,
     compile_first_block,
     experiment_keys,
     run_blocks,
@@ -354,7 +355,7 @@ def prepare(
     n_runs = keys.shape[0]
     block = min(block or n_runs, n_runs)
     key = grid_key(base, axes, seeds, seed, teachers, teacher_episodes, per_run_teachers, block)
-    chunk = min(chunk or base.n_episodes, base.n_episodes)
+    chunk = chunk_size(base.n_episodes, chunk)
     return Prepared(configs, params, keys, trained, per_run_teachers, block, chunk, key)
 
 
