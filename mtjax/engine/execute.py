@@ -94,7 +94,8 @@ def group_for(mesh: Mesh | None) -> int:
     return GROUP if devices[0].platform == "cpu" else 0
 
 
-STRETCH = 100  # at most this many episodes per step loop (see play_stretches)
+STRETCH = 1000  # at most this many episodes per step loop: a chunk of up to 1,000 is one (see
+# play_stretches)
 
 
 def play_lanes(state, tables, stop, *, params, teachers, lookup, goal_noise: bool, per_run: bool):
@@ -133,12 +134,12 @@ def play_stretches(state, tables, count, params, teachers, lookup, *, stretch: i
     """:func:`play_lanes` over consecutive stretches of at most ``stretch`` episodes, through
     the first ``count`` (() int32) rows of the tables: a stretch past them plays nothing.
 
-    Keeps the tables and metric buffers that a step reads and writes small. Through XLA's thunk
-    executor (a step loop with scatters), longer stretches leave fewer lanes idle but make every
-    step dearer (50 lanes, 300 episodes: 1.06 lane-steps per real step instead of 1.10, 75 ns per
-    lane-step instead of 70), and past a few hundred KB XLA on CPU splits a step's gathers and
-    scatters across threads. With the step loop compiled whole, stretches of 20 to 1,000
-    episodes ran within the machine's noise of each other (docs/PERFORMANCE.md).
+    A group's loop runs until its slowest lane has played the stretch, so the longer the
+    stretch, the fewer steps its lanes idle: lanes diverge by chance and wait at each stretch's
+    end. A chunk of 250 episodes played as five stretches of 50 took 1.245 lane-steps per real
+    step for the bias study and 1.159 for drift; as one stretch, 1.138 and 1.077
+    (docs/PERFORMANCE.md, "Stretches as long as the chunk"). Stretches remain for chunks of
+    more than :data:`STRETCH` episodes.
     """
     n = tables.shape[1]
     size = _stretch_size(n, stretch)
