@@ -399,6 +399,22 @@ def test_grids_of_up_to_eight_runs_a_device_share_one_shape_of_program():
     assert execute.layout(3, 1, 2).lanes == 2 and execute.layout(60, 1, 50).lanes == 50
 
 
+def test_a_chunk_of_the_default_length_is_one_stretch():
+    """A group's lanes wait for the slowest at every stretch's end: the default chunk (and a
+    whole run of 1,000 episodes) must not be cut into shorter stretches, as STRETCH = 100 cut
+    chunks of 250 into five of 50."""
+    from omegaconf import OmegaConf
+
+    from mtjax.cli.config import CONF_DIR
+    from mtjax.engine import execute
+
+    chunk = OmegaConf.load(CONF_DIR / "runs" / "default.yaml").chunk
+    for n in (chunk, 1000):
+        assert execute._stretch_size(n, execute.STRETCH) == n
+    assert execute._stretch_size(250, 100) == 50  # the largest divisor up to the cap
+    assert execute._stretch_size(3000, execute.STRETCH) == 1000
+
+
 def test_stretches_of_consecutive_lanes_end_where_a_device_starts():
     from mtjax.engine.execute import _consecutive
 
