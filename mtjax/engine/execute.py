@@ -94,8 +94,9 @@ def group_for(mesh: Mesh | None) -> int:
     return GROUP if devices[0].platform == "cpu" else 0
 
 
-STRETCH = 1000  # at most this many episodes per step loop: a chunk of up to 1,000 is one (see
-# play_stretches)
+# At most this many episodes per step loop: a chunk of up to 1,000 episodes is one stretch, so
+# a group's lanes wait for its slowest once a chunk (see play_stretches).
+STRETCH = 1000
 
 
 def play_lanes(state, tables, stop, *, params, teachers, lookup, goal_noise: bool, per_run: bool):
