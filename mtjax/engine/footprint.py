@@ -20,6 +20,7 @@ from typing import NamedTuple
 from mtjax.core.credit import Scores
 from mtjax.core.env import N_ACTIONS
 from mtjax.core.errors import ResourceError
+from mtjax.engine.execute import chunk_size
 from mtjax.engine.metrics import COUNTERS
 
 # Bytes per run and episode of the records a run returns: return (float32), success (bool),
@@ -65,7 +66,7 @@ class GridSize(NamedTuple):
 
     @property
     def chunk_episodes(self) -> int:
-        return min(self.chunk or self.n_episodes, self.n_episodes)
+        return chunk_size(self.n_episodes, self.chunk)
 
     @property
     def record(self) -> int:
