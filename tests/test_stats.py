@@ -16,6 +16,8 @@ from mtjax.analysis.stats import (
     cramers_v_gof,
     jsonable,
     pearson,
+    range_quadrature,
+    range_series,
     studentized_range_cdf,
     studentized_range_ppf,
     studentized_range_sf,
@@ -145,6 +147,16 @@ def test_studentized_range_matches_scipy():
     far = studentized_range_sf(np.array([40.0, np.nan, 0.0, np.inf]), 25, 1225)
     assert far[0] == 0.0 and np.isnan(far[1]) and far[2] == pytest.approx(1.0) and far[3] == 0
     assert sps.studentized_range.sf(40.0, 25, 1225) < 1e-11
+
+
+def test_the_range_series_is_the_quadrature_between_its_points():
+    rng = np.random.default_rng(0)
+    for k, atol in ((2, 1e-14), (25, 1e-14), (500, 5e-14)):
+        series, top = range_series(k)
+        w = np.concatenate([rng.uniform(0.0, top, 400), top - np.geomspace(1e-6, 0.1, 20)])
+        np.testing.assert_allclose(series(w), range_quadrature(w, k), rtol=0, atol=atol)
+        # beyond top the range's survival is below 1e-17: the series meets the CDF's 1 there
+        assert abs(1.0 - series(top)) < atol
 
 
 def test_cohens_d_by_hand():

@@ -9,13 +9,15 @@ become ``None`` so that the result can go straight to ``json.dump``.
 
 from __future__ import annotations
 
+import functools
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 import statsmodels.formula.api as smf
-from scipy import optimize, special
+from numpy.polynomial import chebyshev
+from scipy import fft, optimize, special
 from scipy import stats as sps
 from scipy.stats.contingency import association
 from statsmodels.stats.anova import anova_lm
@@ -186,16 +188,47 @@ def _scale_rule(df: float) -> tuple[np.ndarray, np.ndarray]:
     return np.exp(t), w / w.sum()
 
 
+def range_quadrature(w: np.ndarray, k: int) -> np.ndarray:
+    """``W(w) = k ∫ φ(z) (Φ(z + w) − Φ(z))^(k−1) dz``, the CDF of the range of ``k`` standard
+    normals (z: their minimum), by the fixed rule :data:`Z_RULE` on [−8.5, 8.5]."""
+    z, wz = Z_RULE
+    phi = np.exp(-z * z / 2) / np.sqrt(2 * np.pi) * wz
+    d = special.ndtr(z + np.asarray(w, dtype=float)[..., None]) - special.ndtr(z)
+    return k * (np.power(d, k - 1) @ phi)
+
+
+RANGE_DEGREE = 256  # of the series below: its last coefficients are ~1e-15 or less for k ≤ 2000
+
+
+@functools.cache
+def range_series(k: int) -> tuple[chebyshev.Chebyshev, float]:
+    """:func:`range_quadrature` for ``k`` means as a Chebyshev series on [0, top], and top.
+
+    Beyond ``top`` the range's survival function is below its Bonferroni bound
+    ``k (k − 1) P(Z > w / √2) = 1e-17``, so ``W = 1`` there in double precision. The series
+    interpolates the quadrature at the ``RANGE_DEGREE + 1`` Chebyshev points of the second kind
+    (ends included; coefficients by a type-I DCT). Between them it stayed within 3e-15 of the
+    quadrature for 2 ≤ k ≤ 100, 2e-14 for k ≤ 500 and 7e-14 for k ≤ 2000.
+    """
+    top = float(np.sqrt(2.0) * sps.norm.isf(1e-17 / (k * (k - 1))))
+    x = np.cos(np.pi * np.arange(RANGE_DEGREE + 1) / RANGE_DEGREE)  # 1 down to -1
+    coef = fft.dct(range_quadrature(top * (x + 1) / 2, k), type=1) / RANGE_DEGREE
+    coef[[0, -1]] /= 2
+    return chebyshev.Chebyshev(coef, domain=[0.0, top]), top
+
+
 def studentized_range_cdf(q: np.ndarray, k: int, df: float) -> np.ndarray:
     """CDF of the studentized range of ``k`` normal means with ``df`` error degrees of freedom.
 
-    ``F(q) = E[W(q S)]`` with ``S = sqrt(χ²_df / df)`` and ``W(w) = k ∫ φ(z) (Φ(z + w) −
-    Φ(z))^(k−1) dz`` the CDF of the range of ``k`` standard normals (z: their minimum). Both
-    integrals use fixed composite Gauss-Legendre rules, z on [−8.5, 8.5] (34 panels of 10
-    nodes) and log S (:func:`_scale_rule`), for all ``q`` at once. Against
-    ``scipy.stats.studentized_range.cdf`` (adaptive ``nquad``, tolerance 1e-11) the difference
-    stayed below 2e-12 for 2 ≤ k ≤ 30, k ≤ df ≤ 2000, q ≤ 9; rules twice as fine moved the
-    result by less than 2e-13 there.
+    ``F(q) = E[W(q S)]`` with ``S = sqrt(χ²_df / df)`` and ``W`` the CDF of the range of ``k``
+    standard normals. ``W`` is a quadrature (:func:`range_quadrature`, a fixed composite
+    Gauss-Legendre rule of 34 panels of 10 nodes) interpolated once per ``k`` by a Chebyshev
+    series (:func:`range_series`); the expectation over ``S`` is a fixed rule in log S
+    (:func:`_scale_rule`), for all ``q`` at once. Against ``scipy.stats.studentized_range.cdf``
+    (adaptive ``nquad``, tolerance 1e-11) the quadrature stayed within 2e-12 for 2 ≤ k ≤ 30,
+    k ≤ df ≤ 2000, q ≤ 9 (rules twice as fine moved it by less than 2e-13), and the series
+    within 2e-15 of the quadrature alone for 2 ≤ k ≤ 150 (2e-14 for k ≤ 500), 1 ≤ df ≤ 5000,
+    q ≤ 40: the 300 pairs of 25 configurations take ~20 ms instead of ~1.1 s.
 
     Args:
         q: Values of the statistic (>= 0), any shape.
@@ -207,15 +240,15 @@ def studentized_range_cdf(q: np.ndarray, k: int, df: float) -> np.ndarray:
     """
     q = np.asarray(q, dtype=float)
     s, ws = _scale_rule(float(df))
-    z, wz = Z_RULE
-    phi = np.exp(-z * z / 2) / np.sqrt(2 * np.pi) * wz
+    series, top = range_series(int(k))
     flat = q.ravel()
     out = np.empty(flat.shape)
-    for start in range(0, flat.size, 16):  # 16 q at a time: (16, n_s, n_z) arrays
-        w = flat[start : start + 16, None, None] * s[None, :, None]
-        d = special.ndtr(z + w) - special.ndtr(z)
-        out[start : start + 16] = (k * (np.power(d, k - 1) @ phi)) @ ws
-    out = np.where(np.isinf(flat), 1.0, out)
+    for start in range(0, flat.size, 2048):  # (2048, n_s) arrays of w at a time
+        w = flat[start : start + 2048, None] * s[None, :]
+        with np.errstate(invalid="ignore"):
+            inside = w < top
+        out[start : start + 2048] = np.where(inside, series(np.where(inside, w, 0.0)), 1.0) @ ws
+    out = np.where(np.isnan(flat), np.nan, out)
     return np.clip(out, 0.0, 1.0).reshape(q.shape)
 
 
