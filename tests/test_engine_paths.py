@@ -164,8 +164,8 @@ def test_one_run_alone_equals_the_reference_scan(name):
 @pytest.mark.parametrize("name", ["bias", "user_rules"])
 def test_grouping_stretches_and_chunks_change_nothing(name, group, stretch, chunk, monkeypatch):
     """Chunks that do not divide the episodes (5 of 12: 5, 5, 2; 5 of 8: 5, 3) call one program:
-    the shorter last chunk plays the first episodes of the others' program, and a chunk of
-    fewer than MIN_EPISODES those of a program of MIN_EPISODES."""
+    the shorter last chunk plays the first episodes of the others' program, and a chunk of up
+    to 64 episodes those of a program of 8, 16, 32 or 64 (SHARED_EPISODES)."""
     from mtjax.engine import execute
 
     keys, params, teachers, want = case(name)
@@ -180,7 +180,7 @@ def test_grouping_stretches_and_chunks_change_nothing(name, group, stretch, chun
     got = run_block(keys, params, teachers, group=group, chunk=chunk, stretch=stretch)
     assert_same(got, want)
     size = min(chunk or params.n_episodes, params.n_episodes)
-    assert set(calls) == {max(size, execute.MIN_EPISODES)}
+    assert set(calls) == {execute._program_episodes(params.n_episodes, chunk)}
     assert len(calls) == -(-params.n_episodes // size)
 
 
@@ -322,8 +322,8 @@ class _Counting:
 
 
 def test_shared_teachers_ignore_advice_and_selection_and_compile_once():
-    """Teachers learn alone: bases that differ only in advice, selection, drift sequence or the
-    profiles' names train the same teachers with one compiled program."""
+    """Teachers learn alone: bases that differ only in advice, selection, drift sequence, run
+    length or the profiles' names train the same teachers with one compiled program."""
     from mtjax.engine import training
 
     base, profiles = mtjax.drift_run(), mtjax.drift_specialists()
@@ -336,12 +336,26 @@ def test_shared_teachers_ignore_advice_and_selection_and_compile_once():
         selection=SP(rule="ucb"),
         advice=AP(strategy="mistake", budget=500.0),
         goals=base.goals[:2],
+        n_episodes=base.n_episodes + 7,
     )
     second = train_shared(key, replace(profiles, names=tuple("abcde")), other, 20)
     assert training._train_shared.cache_size() == compiled
     for got in (first, second):
         for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
             np.testing.assert_array_equal(a, b)
+
+
+def test_runs_of_other_lengths_share_the_step_loop_of_their_chunks():
+    """The step loop is made for a chunk's episodes, not the run's: grids of 10 and 12 episodes
+    in chunks of 5 (the last of 2) call one program and give the first episodes alike."""
+    from mtjax.engine import execute
+
+    keys, params, teachers, _ = case("bias")
+    ten = run_block(keys, replace(params, n_episodes=10), teachers, chunk=5)
+    compiled = execute._advance.cache_size()
+    twelve = run_block(keys, replace(params, n_episodes=12), teachers, chunk=5)
+    assert execute._advance.cache_size() == compiled
+    assert_same(jax.tree.map(lambda x: x[:, :10], twelve[1]), ten[1])
 
 
 def test_random_and_fixed_start_teachers_share_one_training_program():
@@ -389,14 +403,21 @@ def test_a_chunk_is_recorded_in_run_order_whatever_the_layout(n_runs, n_devices,
     np.testing.assert_array_equal(again["m"][:, 2:4], made[lay.positions][:, :2])
 
 
-def test_grids_of_up_to_eight_runs_a_device_share_one_shape_of_program():
-    """Small blocks are padded to MIN_LANES lanes, so changing the seeds of a small grid calls
-    the same program; an explicit smaller group is kept."""
+def test_small_grids_and_short_chunks_share_a_few_shapes_of_program():
+    """Small blocks are padded to 8, 16, 32 or GROUP lanes a device and short chunks to
+    programs of 8, 16, 32 or 64 episodes, so changing the seeds or the episodes of a small grid
+    mostly calls a program already compiled; an explicit smaller group is kept."""
     from mtjax.engine import execute
 
-    assert {len(execute.layout(n, 1, execute.GROUP).order) for n in range(1, 9)} == {8}
+    def lanes(n_devices):
+        return [execute.layout(n, n_devices, execute.GROUP).lanes for n in range(1, 120)]
+
+    assert set(lanes(1)) == set(lanes(2)) == {8, 16, 32, execute.GROUP}
+    assert lanes(1)[:8] == [8] * 8 and lanes(2)[:16] == [8] * 16 and lanes(1)[32:35] == [50] * 3
     assert {len(execute.layout(n, 2, execute.GROUP).order) for n in range(2, 17)} == {16}
     assert execute.layout(3, 1, 2).lanes == 2 and execute.layout(60, 1, 50).lanes == 50
+    sizes = {execute._program_episodes(n, None) for n in range(1, 65)}
+    assert sizes == {8, 16, 32, 64} and execute._program_episodes(1000, 250) == 250
 
 
 def test_a_chunk_of_the_default_length_is_one_stretch():

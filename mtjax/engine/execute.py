@@ -76,13 +76,15 @@ def experiment_keys(seed: int) -> tuple[PRNGKey, PRNGKey]:
 
 
 GROUP = 50  # runs that step together until the slowest of them finishes its stretch (CPU)
-# Fewest lanes of a group that ``group`` allows: a block of fewer runs per device is padded to
-# them, so grids of 1 to 8 runs a device share one program (a vector of 8 lanes costs what a
-# narrower one does; only the per-lane writes grow).
-MIN_LANES = 8
-# Fewest episodes of a chunk's program: shorter chunks play the first episodes of one of these,
-# so runs and chunks of 1 to 8 episodes share it (the rows past a chunk cost a table row each).
-MIN_EPISODES = 8
+# Lanes of a group below ``group``: a block of fewer runs per device is padded to the first of
+# these that holds them (more: ``group``), so small grids of other sizes share a program. A
+# vector of 8 lanes costs what a narrower one does; a padding lane plays a run again, which a
+# grid small enough to be padded costs less than a compile.
+SHARED_LANES = (8, 16, 32)
+# Episodes of a chunk's program up to the last of these: a shorter chunk plays the first
+# episodes of the first that holds it (the rows past a chunk cost a table row each), so short
+# runs and chunks of other lengths share a program. Longer chunks get programs of their own.
+SHARED_EPISODES = (8, 16, 32, 64)
 
 
 def group_for(mesh: Mesh | None) -> int:
@@ -294,8 +296,9 @@ class Layout(NamedTuple):
 
 def layout(n_runs: int, n_devices: int, group: int) -> Layout:
     """The :class:`Layout` of ``n_runs`` runs over ``n_devices`` in groups of up to ``group``,
-    and of at least :data:`MIN_LANES` where ``group`` allows."""
-    lanes = max(1, min(group, max(-(-n_runs // n_devices), MIN_LANES)))
+    a share of fewer runs a device padded to one of :data:`SHARED_LANES` where ``group``
+    allows."""
+    lanes = min(group, _shared(-(-n_runs // n_devices), (*SHARED_LANES, group)))
     n_groups = -(-n_runs // lanes)
     n_groups = -(-n_groups // n_devices) * n_devices
     dealt = np.concatenate([np.arange(d, n_groups, n_devices) for d in range(n_devices)])
@@ -478,10 +481,15 @@ def chunk_size(n_episodes: int, chunk: int | None) -> int:
     return min(chunk or n_episodes, n_episodes)
 
 
+def _shared(size: int, sizes: tuple[int, ...]) -> int:
+    """The first of ``sizes`` that holds ``size``; ``size`` itself past the last."""
+    return next((s for s in sizes if s >= size), size)
+
+
 def _program_episodes(n_episodes: int, chunk: int | None) -> int:
-    """The episodes of the program every chunk calls: the chunk's, and at least
-    :data:`MIN_EPISODES` (a chunk plays the first episodes of a longer program)."""
-    return max(chunk_size(n_episodes, chunk), MIN_EPISODES)
+    """The episodes of the program every chunk calls: the chunk's, rounded up to one of
+    :data:`SHARED_EPISODES` (a chunk plays the first episodes of a longer program)."""
+    return _shared(chunk_size(n_episodes, chunk), SHARED_EPISODES)
 
 
 def _chunks(first: int, n_episodes: int, chunk: int | None) -> list[tuple[int, int]]:
@@ -569,14 +577,15 @@ class _Lanes(NamedTuple):
     ):
         """The chunk of ``take`` episodes from ``first`` through the program of ``n`` episodes
         (:func:`_advance`, kept by :mod:`mtjax.engine.programs`); with ``ready``, its program
-        made ready, not run."""
+        made ready, not run. The params it takes say ``n`` episodes, not the run's: the
+        program does not read them, and runs of other lengths then share it."""
         call = _advance.compile if ready else _advance
         return call(
             self.keys,
             state,
             jnp.int32(first),
             jnp.int32(take),
-            self.params,
+            replace(self.params, n_episodes=n),
             self.teachers,
             n=n,
             per_run=self.per_run,

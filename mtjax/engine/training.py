@@ -58,13 +58,20 @@ def train_teachers(
 def train_shared(key: PRNGKey, profiles: TeacherProfiles, base: RunParams, episodes: int):
     """Compiled :func:`train_teachers` (one teacher set for an experiment).
 
-    Teachers learn alone, each on its own goal, and their names are labels, so ``base``'s
-    advice and selection settings and drift sequence and the profiles' names are set aside
-    before the call: experiments that differ only there (a sweep over selection rules or advice
-    strategies, in one process) share one traced and compiled program.
+    Teachers learn alone, each on its own goal, for ``episodes``, and their names are labels,
+    so ``base``'s advice and selection settings, drift sequence and run length and the
+    profiles' names are set aside before the call: experiments that differ only there (a sweep
+    over selection rules or advice strategies, runs of other lengths) share one traced and
+    compiled program.
     """
     first = jnp.asarray(np.asarray(base.goals)[:1])  # cut on the host: no program
-    alone = replace(base, advice=advice_params(), selection=selection_params(), goals=first)
+    alone = replace(
+        base,
+        advice=advice_params(),
+        selection=selection_params(),
+        goals=first,
+        n_episodes=episodes,
+    )
     return _train_shared(key, replace(profiles, names=()), alone, episodes=episodes)
 
 
