@@ -404,16 +404,17 @@ def test_a_chunk_is_recorded_in_run_order_whatever_the_layout(n_runs, n_devices,
 
 
 def test_small_grids_and_short_chunks_share_a_few_shapes_of_program():
-    """Small blocks are padded to 8, 16, 32 or GROUP lanes a device and short chunks to
+    """Shares of up to 32 runs a device are padded to 8, 16 or 32 lanes and short chunks to
     programs of 8, 16, 32 or 64 episodes, so changing the seeds or the episodes of a small grid
-    mostly calls a program already compiled; an explicit smaller group is kept."""
+    mostly calls a program already compiled; larger shares and an explicit group are kept."""
     from mtjax.engine import execute
 
-    def lanes(n_devices):
-        return [execute.layout(n, n_devices, execute.GROUP).lanes for n in range(1, 120)]
+    def lanes(n_devices, group=execute.GROUP):
+        return [execute.layout(n, n_devices, group).lanes for n in range(1, 120)]
 
-    assert set(lanes(1)) == set(lanes(2)) == {8, 16, 32, execute.GROUP}
-    assert lanes(1)[:8] == [8] * 8 and lanes(2)[:16] == [8] * 16 and lanes(1)[32:35] == [50] * 3
+    assert set(lanes(1)[:32]) == set(lanes(2)[:64]) == {8, 16, 32}
+    assert lanes(1)[:8] == [8] * 8 and lanes(2)[:16] == [8] * 16 and lanes(1)[32:35] == [33, 34, 35]
+    assert set(lanes(1)[49:]) == {execute.GROUP} and lanes(2, group=200)[-1] == 60  # 119 / 2
     assert {len(execute.layout(n, 2, execute.GROUP).order) for n in range(2, 17)} == {16}
     assert execute.layout(3, 1, 2).lanes == 2 and execute.layout(60, 1, 50).lanes == 50
     sizes = {execute._program_episodes(n, None) for n in range(1, 65)}

@@ -76,10 +76,10 @@ def experiment_keys(seed: int) -> tuple[PRNGKey, PRNGKey]:
 
 
 GROUP = 50  # runs that step together until the slowest of them finishes its stretch (CPU)
-# Lanes of a group below ``group``: a block of fewer runs per device is padded to the first of
-# these that holds them (more: ``group``), so small grids of other sizes share a program. A
+# Lanes of a small block's group: a share of up to 32 runs a device is padded to the first of
+# these that holds it (``group`` allowing), so small grids of other sizes share a program. A
 # vector of 8 lanes costs what a narrower one does; a padding lane plays a run again, which a
-# grid small enough to be padded costs less than a compile.
+# grid this small costs less than a compile. Larger shares get lanes of their own width.
 SHARED_LANES = (8, 16, 32)
 # Episodes of a chunk's program up to the last of these: a shorter chunk plays the first
 # episodes of the first that holds it (the rows past a chunk cost a table row each), so short
@@ -298,7 +298,7 @@ def layout(n_runs: int, n_devices: int, group: int) -> Layout:
     """The :class:`Layout` of ``n_runs`` runs over ``n_devices`` in groups of up to ``group``,
     a share of fewer runs a device padded to one of :data:`SHARED_LANES` where ``group``
     allows."""
-    lanes = min(group, _shared(-(-n_runs // n_devices), (*SHARED_LANES, group)))
+    lanes = min(group, _shared(-(-n_runs // n_devices), SHARED_LANES))
     n_groups = -(-n_runs // lanes)
     n_groups = -(-n_groups // n_devices) * n_devices
     dealt = np.concatenate([np.arange(d, n_groups, n_devices) for d in range(n_devices)])
