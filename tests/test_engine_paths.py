@@ -415,6 +415,8 @@ def test_small_grids_and_short_chunks_share_a_few_shapes_of_program():
     assert set(lanes(1)[:32]) == set(lanes(2)[:64]) == {8, 16, 32}
     assert lanes(1)[:8] == [8] * 8 and lanes(2)[:16] == [8] * 16 and lanes(1)[32:35] == [33, 34, 35]
     assert set(lanes(1)[49:]) == {execute.GROUP} and lanes(2, group=200)[-1] == 60  # 119 / 2
+    accelerator = execute.layout(1250, 2, 1250)  # one group a device: its whole share
+    assert accelerator.lanes == 625 and len(accelerator.order) == 1250
     assert {len(execute.layout(n, 2, execute.GROUP).order) for n in range(2, 17)} == {16}
     assert execute.layout(3, 1, 2).lanes == 2 and execute.layout(60, 1, 50).lanes == 50
     sizes = {execute._program_episodes(n, None) for n in range(1, 65)}
