@@ -296,9 +296,9 @@ class Layout(NamedTuple):
 
 def layout(n_runs: int, n_devices: int, group: int) -> Layout:
     """The :class:`Layout` of ``n_runs`` runs over ``n_devices`` in groups of up to ``group``,
-    a share of fewer runs a device padded to one of :data:`SHARED_LANES` where ``group``
-    allows."""
-    lanes = min(group, _shared(-(-n_runs // n_devices), SHARED_LANES))
+    a device's share of up to 32 runs padded to 8, 16 or 32 lanes (:data:`SHARED_LANES`) where
+    ``group`` allows."""
+    lanes = max(1, min(group, _shared(-(-n_runs // n_devices), SHARED_LANES)))
     n_groups = -(-n_runs // lanes)
     n_groups = -(-n_groups // n_devices) * n_devices
     dealt = np.concatenate([np.arange(d, n_groups, n_devices) for d in range(n_devices)])
