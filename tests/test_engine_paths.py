@@ -179,7 +179,7 @@ def test_grouping_stretches_and_chunks_change_nothing(name, group, stretch, chun
     monkeypatch.setattr(execute, "_advance", counted)
     got = run_block(keys, params, teachers, group=group, chunk=chunk, stretch=stretch)
     assert_same(got, want)
-    size = min(chunk or params.n_episodes, params.n_episodes)
+    size = execute.chunk_size(params.n_episodes, chunk)
     assert set(calls) == {execute._program_episodes(params.n_episodes, chunk)}
     assert len(calls) == -(-params.n_episodes // size)
 
@@ -356,6 +356,21 @@ def test_runs_of_other_lengths_share_the_step_loop_of_their_chunks():
     twelve = run_block(keys, replace(params, n_episodes=12), teachers, chunk=5)
     assert execute._advance.cache_size() == compiled
     assert_same(jax.tree.map(lambda x: x[:, :10], twelve[1]), ten[1])
+
+
+def test_per_run_teachers_ignore_the_run_length():
+    """Per-run teachers train for their own episodes: runs of other lengths train the same
+    teachers with one compiled program."""
+    from mtjax.engine import training
+
+    keys, params, _, _ = case("bias")
+    profiles = mtjax.bias_profiles()
+    first = train_per_run(keys, profiles, params, 20)
+    compiled = training._train_per_run._cache_size()
+    longer = replace(params, n_episodes=params.n_episodes + 7)
+    second = train_per_run(keys, profiles, longer, 20)
+    assert training._train_per_run._cache_size() == compiled
+    np.testing.assert_array_equal(first.q, second.q)
 
 
 def test_random_and_fixed_start_teachers_share_one_training_program():

@@ -80,10 +80,15 @@ def _train_shared(key: PRNGKey, profiles: TeacherProfiles, base: RunParams, epis
     return train_teachers(key, profiles, base, episodes)
 
 
-@functools.partial(jax.jit, static_argnames=("episodes",))
 def train_per_run(keys, profiles: TeacherProfiles, params: RunParams, episodes: int):
-    """Compiled :func:`train_teachers` of every run from its own key (leading run axis)."""
+    """Compiled :func:`train_teachers` of every run from its own key (leading run axis). The
+    teachers train for ``episodes``, so the runs' own length is set aside before the call, as in
+    :func:`train_shared`: runs of other lengths share the program."""
+    return _train_per_run(keys, profiles, replace(params, n_episodes=episodes), episodes=episodes)
 
+
+@functools.partial(jax.jit, static_argnames=("episodes",))
+def _train_per_run(keys, profiles: TeacherProfiles, params: RunParams, episodes: int):
     def one(key, p):
         return train_teachers(jax.random.fold_in(key, PER_RUN_TEACHER_TAG), profiles, p, episodes)
 
