@@ -11,10 +11,13 @@ each ``--threads`` count, with mtjax's speed-up over it per study, per real step
 per core, all in this one invocation. Numba is optional (``pip install -e ".[numba]"``); without
 it the benchmark says so in one line and goes on.
 
-``--rounds R`` measures every mtjax child R times, the device counts alternating (1, 2, 1, 2,
-...), and the Numba peer's thread counts R times in its process, alternating too; the tables
-show each one's median run time, and a line per speed-up lists every round's. On a shared
-machine whose speed moves by 10–25% within minutes, one round's ratio is a sample, not a figure.
+``--rounds R`` measures every child R times. A round runs each study on each device count, each
+followed at once by the Numba peer on as many threads (a fresh process each, its compile cache
+cold for its first only): 1 device, 1 thread, 2 devices, 2 threads. The tables show each one's
+median run time, and a line per speed-up lists every round's. mtjax against the peer is the
+median of the rounds' ratios, each of a pair measured back to back: on a shared machine whose
+speed moves by 10–25% within minutes, a ratio of times measured minutes apart is a sample of
+that drift, not a figure.
 
 ``python -m benchmarks --stream 100000`` instead runs the drift grid with 100,000 runs (4,000
 seeds per configuration) through ``mtjax.stream_grid``, block by block to Parquet files, and
@@ -119,7 +122,8 @@ def numba_child(study: str, threads: list[int], seeds: int, episodes: int, round
     teacher trainer, then the students, on one episode; Numba compiles once whatever the thread
     count); run time is a later call on the whole study, the median of ``rounds`` calls at each
     count (the counts alternating; all of them in ``runs_s``). ``measure_numba`` points Numba's
-    cache at a new directory, so the compile is cold as in a researcher's first run.
+    cache at a new directory, so the compile is cold as in a researcher's first run, or at the
+    directory of the study's first process, whose compile is the one reported.
     """
     import numba
 
@@ -153,17 +157,46 @@ def numba_child(study: str, threads: list[int], seeds: int, episodes: int, round
 
 
 def measure_numba(
-    study: str, threads: list[int], seeds: int, episodes: int, rounds: int = 1
+    study: str, threads: list[int], seeds: int, episodes: int, rounds: int = 1, cache=None
 ) -> dict:
-    """:func:`numba_child` in a subprocess with a cold Numba cache in a temporary directory."""
-    with tempfile.TemporaryDirectory() as cache:
-        env = small_pages({**os.environ, "NUMBA_CACHE_DIR": cache})
+    """:func:`numba_child` in a subprocess, its Numba cache in ``cache`` (default: a new
+    temporary directory, so the compile is cold)."""
+    with tempfile.TemporaryDirectory() as fresh:
+        env = small_pages({**os.environ, "NUMBA_CACHE_DIR": str(cache or fresh)})
         env.pop("NUMBA_NUM_THREADS", None)
         cmd = [sys.executable, "-m", "benchmarks", "--numba-child", study, "--threads"]
         cmd += [str(n) for n in threads] + ["--seeds", str(seeds), "--episodes", str(episodes)]
         cmd += ["--rounds", str(rounds)]
         done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True, cwd=ROOT)
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def round_plan(devices: list[int], threads: list[int]) -> list[tuple[str, int]]:
+    """One round's measurements of a study, in order: each mtjax device count, followed by the
+    Numba peer on as many threads where ``threads`` has that count, then the peer's other
+    thread counts. A pair measured back to back meets the machine in the same state, which on a
+    shared VM moves by a quarter within minutes."""
+    plan = []
+    for d in dict.fromkeys(devices):
+        plan.append(("mtjax", d))
+        if d in threads:
+            plan.append(("numba", d))
+    plan += [("numba", n) for n in dict.fromkeys(threads) if n not in devices]
+    return plan
+
+
+def merge_peer(children: list[dict]) -> dict:
+    """The peer's measurements of one study, one :func:`numba_child` per round and thread
+    count, as one: compile and teacher times from the first (the cold compile), each thread
+    count's run times in the order measured, and their median as its ``run_s``."""
+    out = {**children[0], "by_threads": {}}
+    for child in children:
+        for n, t in child["by_threads"].items():
+            got = out["by_threads"].setdefault(str(n), {**t, "runs_s": []})
+            got["runs_s"] += t["runs_s"]
+    for got in out["by_threads"].values():
+        got["run_s"] = float(np.median(got["runs_s"]))
+    return out
 
 
 def have_numba() -> bool:
@@ -216,26 +249,25 @@ def median_run(measured: list[dict]) -> dict:
     return {**measured[0], "run_s": float(np.median(runs)), "runs_s": runs}
 
 
-def numba_peer(args, rows: dict, measure=measure_numba) -> None:
-    """Times the Numba peer on the drift and bias studies and prints mtjax's speed-up over it.
+def numba_peer(args, rows: dict, measured: dict[str, dict] | None) -> None:
+    """Prints the Numba peer's table and mtjax's speed-up over it (``measured``: study -> its
+    :func:`merge_peer`; None where numba is not installed).
 
     Ratios are the peer's time over mtjax's (> 1: mtjax is faster): per study (run time, compile
     and teachers excluded), per real step, and per real step per core (the time of a step times
-    the threads or devices that ran it). Each mtjax device count is set beside each thread count.
+    the threads or devices that ran it). Each mtjax device count is set beside each thread
+    count, round by round (:func:`round_plan` measures a round's pair back to back): a ratio is
+    the median of the rounds' ratios, and a line lists each round's.
     """
-    studies = [s for s in args.studies if s in NUMBA_STUDIES]
-    if not studies:
-        return
-    if not have_numba():
+    if measured is None:
         print('\nNumba peer: skipped, numba is not installed (pip install -e ".[numba]").')
         return
-    measured = {
-        s: measure(s, args.threads, args.seeds, args.episodes, args.rounds) for s in studies
-    }
+    if not measured:
+        return
     version = next(iter(measured.values()))["numba"]
     print(
         f"\nNumba peer (benchmarks/numba_loop.py, Numba {version}), the whole study in a fresh "
-        "process, cold compile cache:"
+        "process, cold compile cache for its first:"
     )
     print(
         f"{'study':<7} {'thr':>3} {'runs':>6} {'teach s':>8} {'compile s':>9} {'run s':>7} "
@@ -252,22 +284,32 @@ def numba_peer(args, rows: dict, measure=measure_numba) -> None:
         s: {int(n): t["runs_s"] for n, t in m["by_threads"].items()} for s, m in measured.items()
     }
     print(speedup_lines("more threads", threads))
-    print("\nmtjax against the Numba peer (peer time / mtjax time; > 1: mtjax is faster):")
+    print(
+        "\nmtjax against the Numba peer (peer time / mtjax time; > 1: mtjax is faster; the "
+        "median of the rounds' pairs):"
+    )
     print(
         f"{'study':<7} {'dev':>3} {'thr':>3} {'per study':>9} {'per step':>9} {'per step·core':>13}"
     )
+    each = []
     for study, m in measured.items():
         for d in dict.fromkeys(args.devices):
             jx = rows[study, d]
-            jx_step = jx["run_s"] / jx["steps"]
             for n, t in m["by_threads"].items():
-                nb_step = t["run_s"] / t["steps"]
-                per_core = nb_step * int(n) / (jx_step * jx["devices"])
+                pairs = [nb / j for nb, j in zip(t["runs_s"], jx["runs_s"], strict=True)]
+                per_study = float(np.median(pairs))
+                steps = jx["steps"] / t["steps"]  # the same runs each round
+                per_core = per_study * steps * int(n) / jx["devices"]
                 print(
-                    f"{study:<7} {jx['devices']:>3} {n:>3} {t['run_s'] / jx['run_s']:>8.2f}× "
-                    f"{nb_step / jx_step:>8.2f}× {per_core:>12.2f}×",
+                    f"{study:<7} {jx['devices']:>3} {n:>3} {per_study:>8.2f}× "
+                    f"{per_study * steps:>8.2f}× {per_core:>12.2f}×",
                     flush=True,
                 )
+                if len(pairs) > 1 and int(n) == jx["devices"]:
+                    rounds = " ".join(f"{r * steps:.2f}×" for r in pairs)
+                    each.append(f"{study} {jx['devices']} against {n}: {rounds}")
+    if each:
+        print("  per real step, each round: " + "; ".join(each))
 
 
 def _row(study: str, m: dict) -> str:
@@ -483,15 +525,24 @@ def main(argv=None) -> None:
         f"{'episodes/s':>11} {'steps/s':>11} {'peak MB':>8}"
     )
     print(head)
-    measured = {}
-    for r in range(args.rounds):
-        if args.rounds > 1:
-            print(f"round {r + 1}:")
-        for study in args.studies:
-            for d in dict.fromkeys(args.devices):
-                m = measure(study, d, args.seeds, args.episodes, args.chunk)
-                measured.setdefault((study, d), []).append(m)
-                print(_row(study, m), flush=True)
+    peer = have_numba()
+    measured, peer_runs = {}, {}
+    with tempfile.TemporaryDirectory() as caches:  # the peer's, one a study: cold at its first
+        for r in range(args.rounds):
+            if args.rounds > 1:
+                print(f"round {r + 1}:")
+            for study in args.studies:
+                threads = args.threads if peer and study in NUMBA_STUDIES else []
+                for who, n in round_plan(args.devices, threads):
+                    if who == "numba":
+                        cache = Path(caches) / study
+                        cache.mkdir(exist_ok=True)
+                        got = measure_numba(study, [n], args.seeds, args.episodes, cache=cache)
+                        peer_runs.setdefault(study, []).append(got)
+                        continue
+                    m = measure(study, n, args.seeds, args.episodes, args.chunk)
+                    measured.setdefault((study, n), []).append(m)
+                    print(_row(study, m), flush=True)
     rows = {key: median_run(ms) for key, ms in measured.items()}
     if args.rounds > 1:
         print("medians:")
@@ -524,7 +575,7 @@ def main(argv=None) -> None:
                 f"{np_step / jx_step:>7.0f}×",
                 flush=True,
             )
-    numba_peer(args, rows)
+    numba_peer(args, rows, {s: merge_peer(c) for s, c in peer_runs.items()} if peer else None)
 
 
 if __name__ == "__main__":

@@ -34,23 +34,27 @@ def _args(**kw):
 def test_numba_peer_without_numba_says_so_in_one_line_and_goes_on(monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "numba", None)  # ``import numba`` raises ImportError
     assert not bench.have_numba()
-
-    def measure(*_):
-        raise AssertionError("the peer must not run without numba")
-
-    bench.numba_peer(_args(), rows={}, measure=measure)
+    _fake_mtjax(monkeypatch, {1: iter([3.0]), 2: iter([1.5])})
+    monkeypatch.setattr(bench, "measure_numba", lambda *_, **__: pytest.fail("no peer"))
+    bench.main(["--studies", "drift", "--devices", "1", "2", "--quick"])
     lines = capsys.readouterr().out.strip().splitlines()
-    assert lines == ['Numba peer: skipped, numba is not installed (pip install -e ".[numba]").']
+    assert lines[-1] == 'Numba peer: skipped, numba is not installed (pip install -e ".[numba]").'
 
 
-def test_numba_peer_ratios(monkeypatch, capsys):
+def _peer(**by_threads):
+    """A :func:`bench.merge_peer`-shaped peer: thread count -> run seconds per round."""
+    threads = {
+        n.lstrip("t"): dict(runs_s=runs, run_s=float(np.median(runs)), episodes=1000, steps=40_000)
+        for n, runs in by_threads.items()
+    }
+    return dict(numba="0.0", runs=5, teacher_s=0.1, compile_s=6.0, by_threads=threads)
+
+
+def test_numba_peer_ratios(capsys):
     """Per study, per real step and per step per core, peer over mtjax, for each pairing."""
-    monkeypatch.setattr(bench, "have_numba", lambda: True)
-    by_threads = {"2": dict(run_s=2.0, runs_s=[2.0], episodes=1000, steps=40_000)}
-    by_threads["1"] = dict(run_s=4.0, runs_s=[4.0], episodes=1000, steps=40_000)
-    peer = dict(numba="0.0", runs=5, teacher_s=0.1, compile_s=6.0, by_threads=by_threads)
-    rows = {("drift", 2): dict(run_s=4.0, steps=20_000, devices=2)}
-    bench.numba_peer(_args(studies=["drift"], devices=[2]), rows, measure=lambda *_: peer)
+    peer = _peer(t2=[2.0], t1=[4.0])
+    rows = {("drift", 2): dict(run_s=4.0, runs_s=[4.0], steps=20_000, devices=2)}
+    bench.numba_peer(_args(studies=["drift"], devices=[2]), rows, {"drift": peer})
     out = capsys.readouterr().out.splitlines()
     assert "Numba 0.0" in out[1]
     assert "speed-up of more threads (run time on 1 / on n): drift 2: 2.00×" in out
@@ -58,7 +62,59 @@ def test_numba_peer_ratios(monkeypatch, capsys):
     assert out[-2].split() == ["drift", "2", "2", "0.50×", "0.25×", "0.25×"]
     # 1 thread: per study 4/4; per step 0.5; per core 0.5 · 1/2
     assert out[-1].split() == ["drift", "2", "1", "1.00×", "0.50×", "0.25×"]
-    assert bench.numba_peer(_args(studies=["paper"]), rows, measure=None) is None  # no peer
+    bench.numba_peer(_args(studies=["paper"]), rows, {})  # no study the peer has: nothing
+    assert capsys.readouterr().out == ""
+
+
+def test_the_peer_runs_beside_each_device_count_and_its_ratios_pair_the_rounds(monkeypatch, capsys):
+    """``--rounds 3``: each round runs mtjax on 1 device, the peer on 1 thread, mtjax on 2, the
+    peer on 2; mtjax against the peer is the median of the rounds' ratios, not the ratio of the
+    medians (here 1.10 against 0.90), and the study's first peer process compiles cold."""
+    calls = []
+    mtjax = {1: iter([3.0, 6.0, 4.0]), 2: iter([1.5, 3.0, 2.0])}
+    _fake_mtjax(monkeypatch, mtjax, calls, steps=40_000)
+    peer = {1: iter([3.3, 6.6, 3.6]), 2: iter([1.5, 3.0, 2.0])}
+    caches = []
+
+    def measure_numba(study, threads, seeds, episodes, rounds=1, cache=None):
+        (n,) = threads
+        calls.append(("numba", n))
+        caches.append(cache)
+        child = _peer(**{f"t{n}": [next(peer[n])]})
+        return {**child, "compile_s": 6.0 if len(calls) == 2 else 0.5}
+
+    monkeypatch.setattr(bench, "have_numba", lambda: True)
+    monkeypatch.setattr(bench, "measure_numba", measure_numba)
+    argv = ["--studies", "drift", "--devices", "1", "2", "--threads", "2", "1", "--rounds", "3"]
+    bench.main([*argv, "--quick"])
+    out = capsys.readouterr().out.splitlines()
+    one_round = [("mtjax", 1), ("numba", 1), ("mtjax", 2), ("numba", 2)]
+    assert calls == one_round * 3
+    assert len(set(caches)) == 1 and caches[0].name == "drift"  # one cache: cold once
+    table = {tuple(line.split()[:3]): line.split()[3:] for line in out if line[:5] == "drift"}
+    assert table["drift", "1", "1"] == ["1.10×", "1.10×", "1.10×"]  # pairs 1.1, 1.1, 0.9
+    assert table["drift", "2", "2"] == ["1.00×", "1.00×", "1.00×"]
+    (peer_row,) = [line.split() for line in out if line.split()[:3] == ["drift", "1", "5"]]
+    assert peer_row[3:6] == ["0.10", "6.00", "3.60"]  # the first's compile; median of 3.3, 6.6, 3.6
+    each = "  per real step, each round: drift 1 against 1: 1.10× 1.10× 0.90×; "
+    assert each + "drift 2 against 2: 1.00× 1.00× 1.00×" in out
+
+
+def test_round_plan_sets_the_peer_beside_the_same_count_and_merge_keeps_the_order():
+    assert bench.round_plan([1, 2], [2, 1]) == [
+        ("mtjax", 1),
+        ("numba", 1),
+        ("mtjax", 2),
+        ("numba", 2),
+    ]
+    assert bench.round_plan([1], [2, 1]) == [("mtjax", 1), ("numba", 1), ("numba", 2)]
+    assert bench.round_plan([2], []) == [("mtjax", 2)]
+    first, second, third = _peer(t1=[4.0]), _peer(t2=[2.0]), _peer(t1=[5.0])
+    merged = bench.merge_peer([first, {**second, "compile_s": 0.5}, third])
+    assert merged["compile_s"] == 6.0  # the first's: the cold compile
+    assert merged["by_threads"]["1"]["runs_s"] == [4.0, 5.0]
+    assert merged["by_threads"]["1"]["run_s"] == 4.5
+    assert merged["by_threads"]["2"]["runs_s"] == [2.0]
 
 
 def test_the_gpu_check_parses_and_passes_the_benchmark_only_flags_it_has():
@@ -99,23 +155,29 @@ def test_round_speedups_list_every_rounds_ratio_and_median_run_takes_the_median(
     assert row == {"run_s": 2.0, "steps": 9, "runs_s": [3.0, 1.0, 2.0]}
 
 
-def test_rounds_alternate_the_device_counts_and_the_tables_show_medians(monkeypatch, capsys):
-    """``--rounds 3``: mtjax's children run 1, 2, 1, 2, 1, 2 devices in turn; the speed-up
-    line is the medians' and the next line each round's."""
-    calls, times = [], {1: iter([3.0, 3.6, 3.3]), 2: iter([1.5, 2.0, 1.6])}
+def _fake_mtjax(monkeypatch, times, calls=None, steps=1000):
+    """mtjax's children, each the next of ``times[devices]``; the NumPy loop a constant."""
 
     def measure(study, devices, *_):
-        calls.append(devices)
+        if calls is not None:
+            calls.append(("mtjax", devices))
         run_s = next(times[devices])
         return dict(devices=devices, runs=10, teacher_s=0.0, compile_s=1.0, run_s=run_s,
-                    episodes=100, steps=1000, peak_rss_mb=1.0)  # fmt: skip
+                    episodes=100, steps=steps, peak_rss_mb=1.0)  # fmt: skip
 
     monkeypatch.setattr(bench, "measure", measure)
     monkeypatch.setattr(bench, "numpy_sample", lambda *_: dict(s_per_run=1.0, s_per_step=0.01))
-    monkeypatch.setattr(bench, "numba_peer", lambda *_: None)
+
+
+def test_rounds_alternate_the_device_counts_and_the_tables_show_medians(monkeypatch, capsys):
+    """``--rounds 3``: mtjax's children run 1, 2, 1, 2, 1, 2 devices in turn; the speed-up
+    line is the medians' and the next line each round's."""
+    calls = []
+    _fake_mtjax(monkeypatch, {1: iter([3.0, 3.6, 3.3]), 2: iter([1.5, 2.0, 1.6])}, calls)
+    monkeypatch.setattr(bench, "have_numba", lambda: False)
     bench.main(["--studies", "drift", "--devices", "1", "2", "--rounds", "3", "--quick"])
     out = capsys.readouterr().out.splitlines()
-    assert calls == [1, 2, 1, 2, 1, 2]
+    assert [d for _, d in calls] == [1, 2, 1, 2, 1, 2]
     assert "speed-up of more devices (run time on 1 / on n): drift 2: 2.06×" in out  # 3.3 / 1.6
     assert "  more devices, each round: drift 2: 2.00× 1.80× 2.06×" in out
     medians = out[out.index("medians:") + 1].split()
