@@ -114,16 +114,16 @@ def measure(study: str, devices: int, seeds: int, episodes: int, chunk: int | No
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def numba_child(study: str, threads: list[int], seeds: int, episodes: int, rounds: int = 1) -> dict:
-    """The Numba peer's whole ``study`` in this (fresh) process, at each thread count.
+def numba_child(study: str, threads: list[int], seeds: int, episodes: int) -> dict:
+    """The Numba peer's whole ``study`` in this (fresh) process, once at each thread count.
 
     The grid, seeds per configuration and teacher episodes are the mtjax study's (``_specs``),
     the teachers shared by all runs as there. Compile time is the first call of each kernel (the
     teacher trainer, then the students, on one episode; Numba compiles once whatever the thread
-    count); run time is a later call on the whole study, the median of ``rounds`` calls at each
-    count (the counts alternating; all of them in ``runs_s``). ``measure_numba`` points Numba's
-    cache at a new directory, so the compile is cold as in a researcher's first run, or at the
-    directory of the study's first process, whose compile is the one reported.
+    count); run time is a later call on the whole study (in ``runs_s`` too, the shape
+    :func:`merge_peer` joins). ``measure_numba`` points Numba's cache at a new directory, so the
+    compile is cold as in a researcher's first run, or at the directory of the study's first
+    process, whose compile is the one reported.
     """
     import numba
 
@@ -139,26 +139,22 @@ def numba_child(study: str, threads: list[int], seeds: int, episodes: int, round
     start = time.perf_counter()
     teacher_q = nl.train_teachers(study, 0, spec.teacher_episodes)
     out["teacher_s"] = time.perf_counter() - start
-    for _ in range(rounds):
-        for n in threads:
-            numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
-            start = time.perf_counter()
-            r = nl.study(study, teacher_q, rho, omega, sigma, episodes=episodes)
-            run_s = time.perf_counter() - start
-            got = out["by_threads"].setdefault(
-                numba.get_num_threads(),
-                {"runs_s": [], "episodes": r["length"].size, "steps": int(r["length"].sum())},
-            )
-            got["runs_s"].append(run_s)
-    for got in out["by_threads"].values():
-        got["run_s"] = float(np.median(got["runs_s"]))
+    for n in threads:
+        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+        start = time.perf_counter()
+        r = nl.study(study, teacher_q, rho, omega, sigma, episodes=episodes)
+        run_s = time.perf_counter() - start
+        out["by_threads"][numba.get_num_threads()] = {
+            "run_s": run_s,
+            "runs_s": [run_s],
+            "episodes": r["length"].size,
+            "steps": int(r["length"].sum()),
+        }
     out["numba"] = numba.__version__
     return out
 
 
-def measure_numba(
-    study: str, threads: list[int], seeds: int, episodes: int, rounds: int = 1, cache=None
-) -> dict:
+def measure_numba(study: str, threads: list[int], seeds: int, episodes: int, cache=None) -> dict:
     """:func:`numba_child` in a subprocess, its Numba cache in ``cache`` (default: a new
     temporary directory, so the compile is cold)."""
     with tempfile.TemporaryDirectory() as fresh:
@@ -166,7 +162,6 @@ def measure_numba(
         env.pop("NUMBA_NUM_THREADS", None)
         cmd = [sys.executable, "-m", "benchmarks", "--numba-child", study, "--threads"]
         cmd += [str(n) for n in threads] + ["--seeds", str(seeds), "--episodes", str(episodes)]
-        cmd += ["--rounds", str(rounds)]
         done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True, cwd=ROOT)
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -510,7 +505,7 @@ def main(argv=None) -> None:
         print(json.dumps(child(args.child, args.devices[0], args.seeds, args.episodes, args.chunk)))
         return
     if args.numba_child:
-        peer = numba_child(args.numba_child, args.threads, args.seeds, args.episodes, args.rounds)
+        peer = numba_child(args.numba_child, args.threads, args.seeds, args.episodes)
         print(json.dumps(peer))
         return
     print(f"machine: {machine()}")
@@ -575,7 +570,8 @@ def main(argv=None) -> None:
                 f"{np_step / jx_step:>7.0f}×",
                 flush=True,
             )
-    numba_peer(args, rows, {s: merge_peer(c) for s, c in peer_runs.items()} if peer else None)
+    if any(s in NUMBA_STUDIES for s in args.studies):  # the peer's table, or why there is none
+        numba_peer(args, rows, {s: merge_peer(c) for s, c in peer_runs.items()} if peer else None)
 
 
 if __name__ == "__main__":

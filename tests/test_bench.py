@@ -39,6 +39,9 @@ def test_numba_peer_without_numba_says_so_in_one_line_and_goes_on(monkeypatch, c
     bench.main(["--studies", "drift", "--devices", "1", "2", "--quick"])
     lines = capsys.readouterr().out.strip().splitlines()
     assert lines[-1] == 'Numba peer: skipped, numba is not installed (pip install -e ".[numba]").'
+    _fake_mtjax(monkeypatch, {1: iter([3.0])})
+    bench.main(["--studies", "paper", "--devices", "1", "--quick"])  # no study the peer has
+    assert "Numba peer" not in capsys.readouterr().out
 
 
 def _peer(**by_threads):
@@ -76,7 +79,7 @@ def test_the_peer_runs_beside_each_device_count_and_its_ratios_pair_the_rounds(m
     peer = {1: iter([3.3, 6.6, 3.6]), 2: iter([1.5, 3.0, 2.0])}
     caches = []
 
-    def measure_numba(study, threads, seeds, episodes, rounds=1, cache=None):
+    def measure_numba(study, threads, seeds, episodes, cache=None):
         (n,) = threads
         calls.append(("numba", n))
         caches.append(cache)
