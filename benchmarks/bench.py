@@ -120,10 +120,9 @@ def numba_child(study: str, threads: list[int], seeds: int, episodes: int) -> di
     The grid, seeds per configuration and teacher episodes are the mtjax study's (``_specs``),
     the teachers shared by all runs as there. Compile time is the first call of each kernel (the
     teacher trainer, then the students, on one episode; Numba compiles once whatever the thread
-    count); run time is a later call on the whole study (in ``runs_s`` too, the shape
-    :func:`merge_peer` joins). ``measure_numba`` points Numba's cache at a new directory, so the
-    compile is cold as in a researcher's first run, or at the directory of the study's first
-    process, whose compile is the one reported.
+    count); run time is a later call on the whole study. ``measure_numba`` points Numba's cache
+    at a new directory, so the compile is cold as in a researcher's first run, or at the
+    directory of the study's first process, whose compile is the one reported.
     """
     import numba
 
@@ -146,7 +145,6 @@ def numba_child(study: str, threads: list[int], seeds: int, episodes: int) -> di
         run_s = time.perf_counter() - start
         out["by_threads"][numba.get_num_threads()] = {
             "run_s": run_s,
-            "runs_s": [run_s],
             "episodes": r["length"].size,
             "steps": int(r["length"].sum()),
         }
@@ -182,16 +180,13 @@ def round_plan(devices: list[int], threads: list[int]) -> list[tuple[str, int]]:
 
 def merge_peer(children: list[dict]) -> dict:
     """The peer's measurements of one study, one :func:`numba_child` per round and thread
-    count, as one: compile and teacher times from the first (the cold compile), each thread
-    count's run times in the order measured, and their median as its ``run_s``."""
-    out = {**children[0], "by_threads": {}}
+    count, as one: compile and teacher times from the first (the cold compile), and each thread
+    count's :func:`median_run` of its measurements in the order measured."""
+    by_threads: dict[str, list[dict]] = {}
     for child in children:
         for n, t in child["by_threads"].items():
-            got = out["by_threads"].setdefault(str(n), {**t, "runs_s": []})
-            got["runs_s"] += t["runs_s"]
-    for got in out["by_threads"].values():
-        got["run_s"] = float(np.median(got["runs_s"]))
-    return out
+            by_threads.setdefault(str(n), []).append(t)
+    return {**children[0], "by_threads": {n: median_run(ts) for n, ts in by_threads.items()}}
 
 
 def have_numba() -> bool:
